@@ -50,8 +50,13 @@ def add_arguments(parser):
                         help="robots per episode: N or MIN-MAX (default: navigation 1-4, centroid 1-6)")
     parser.add_argument("--goals", default="1-4", help="goals per episode (navigation): N or MIN-MAX")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
+    parser.add_argument("--shaping-metric", choices=("euclidean", "geodesic"), default=None,
+                        help="navigation progress shaping: straight-line or shortest-path distance to the goals "
+                             "(default: the env's, euclidean)")
     parser.add_argument("--entropy-coef", type=float, default=None)
     parser.add_argument("--learning-rate", type=float, default=None)
+    parser.add_argument("--schedule", choices=("adaptive", "fixed"), default=None,
+                        help="learning-rate schedule (default: PPOConfig's, adaptive)")
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoint-every", type=int, default=10)
@@ -63,6 +68,8 @@ def env_options_from_args(args) -> dict:
     opts = {"n_robots": parse_range(robots)}
     if args.task == "navigation":
         opts.update(n_goals=parse_range(args.goals), terrain=args.terrain)
+        if getattr(args, "shaping_metric", None):
+            opts["shaping_metric"] = args.shaping_metric
     return opts
 
 
@@ -84,6 +91,8 @@ def run(args) -> int:
         cfg_kw["entropy_coef"] = args.entropy_coef
     if args.learning_rate is not None:
         cfg_kw["learning_rate"] = args.learning_rate
+    if args.schedule is not None:
+        cfg_kw["schedule"] = args.schedule
     config = None if args.resume else PPOConfig(**cfg_kw)
     network = None if args.resume else {"encoder": args.encoder, "dtype": np.dtype(args.dtype).type}
     extra = {"task": args.task, "encoder": args.encoder, "env_options": env_options, "n_envs": args.envs}

@@ -47,7 +47,10 @@ FORMAT_VERSION = 1       # spec["rl_format_version"]
 # average over, not a running total.
 CSV_FIELDS = ["iteration", "agent_steps", "env_steps", "time_s", "agent_steps_per_s", "episodes",
               "return_mean", "success_rate", "episode_length_mean", "surrogate_loss", "value_loss",
-              "entropy", "kl", "clip_fraction", "explained_variance", "learning_rate", "grad_norm"]
+              "entropy", "kl", "clip_fraction", "explained_variance", "learning_rate", "grad_norm",
+              "goal_fraction_mean", "level_mean"]
+# goal_fraction_mean: mean over the window of goals_reached / n_goals (tasks whose episodes
+# report them, else empty); level_mean: mean curriculum level the episodes were played at.
 
 
 # ----------------------------------------------------------------------------
@@ -235,7 +238,7 @@ def _write_csv(path, rows):
 def read_csv(path) -> list[dict]:
     """The rows of a ``progress.csv`` as dicts of floats."""
     with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: float(v) if v != "" else float("nan") for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, network: dict | None = None,
@@ -336,8 +339,12 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
         rng.bit_generator.state = spec["rng_state"]
         start_it, agent_steps, env_steps = spec["iteration"], spec["agent_steps"], spec["env_steps"]
         elapsed = spec.get("elapsed_s", 0.0)
-        for r_, s_, l_ in zip(arrays["window/return"], arrays["window/success"], arrays["window/length"]):
-            window.append((float(r_), bool(s_), float(l_)))
+        n_win = len(arrays["window/return"])
+        nan_col = np.full(n_win, np.nan)          # checkpoints from before these columns existed
+        for r_, s_, l_, g_, lv_ in zip(arrays["window/return"], arrays["window/success"],
+                                       arrays["window/length"], arrays.get("window/goal_fraction", nan_col),
+                                       arrays.get("window/level", nan_col)):
+            window.append((float(r_), bool(s_), float(l_), float(g_), float(lv_)))
         obs = {k[4:]: v for k, v in arrays.items() if k.startswith("obs/")}
         env_arrays = {k[4:]: v for k, v in arrays.items() if k.startswith("env/")}
         if "env_state" in spec and hasattr(venv, "set_state"):
@@ -377,6 +384,8 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
         arrays["window/return"] = np.array([x[0] for x in w], float)
         arrays["window/success"] = np.array([x[1] for x in w], bool)
         arrays["window/length"] = np.array([x[2] for x in w], float)
+        arrays["window/goal_fraction"] = np.array([x[3] for x in w], float)
+        arrays["window/level"] = np.array([x[4] for x in w], float)
         sp = make_spec(it)
         sp["rng_state"] = rng.bit_generator.state
         if hasattr(venv, "get_state"):
@@ -416,7 +425,9 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
             storage.add(pobs, a["x"], a["alpha"], a["beta"], a["value"], a["log_prob"], reward,
                         terminated | truncated, mask)
             for ep in info.get("episodes", ()):
-                window.append((float(ep["return"]), bool(ep["success"]), float(ep["length"])))
+                frac = ep["goals_reached"] / ep["n_goals"] if "goals_reached" in ep and "n_goals" in ep else np.nan
+                window.append((float(ep["return"]), bool(ep["success"]), float(ep["length"]), float(frac),
+                               float(ep.get("level", np.nan))))
             steps_live += int(mask.sum())
             obs = next_obs
         storage.finish(ppo.value(_policy_obs(obs, categories)), config)
@@ -433,6 +444,9 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
                "return_mean": np.mean([x[0] for x in w]) if w else float("nan"),
                "success_rate": np.mean([x[1] for x in w]) if w else float("nan"),
                "episode_length_mean": np.mean([x[2] for x in w]) if w else float("nan")}
+        for key, col in (("goal_fraction_mean", 3), ("level_mean", 4)):
+            vals = [x[col] for x in w if np.isfinite(x[col])]
+            row[key] = float(np.mean(vals)) if vals else ""
         row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
                                           "explained_variance", "learning_rate", "grad_norm")})
         rows.append(row)
@@ -448,7 +462,10 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
             if max_seconds is not None:
                 eta = min(eta, max(0.0, max_seconds - run_s))
             print(f"[it {it:4d}/{iterations}] return {row['return_mean']:7.3f}  success {row['success_rate']:6.1%}  "
-                  f"len {row['episode_length_mean']:5.1f}  vloss {row['value_loss']:.4f}  kl {row['kl']:.4f}  "
+                  f"len {row['episode_length_mean']:5.1f}  "
+                  + (f"goals {row['goal_fraction_mean']:6.1%}  " if row["goal_fraction_mean"] != "" else "")
+                  + (f"level {row['level_mean']:.2f}  " if row["level_mean"] != "" else "")
+                  + f"vloss {row['value_loss']:.4f}  kl {row['kl']:.4f}  "
                   f"lr {row['learning_rate']:.1e}  {row['agent_steps_per_s']:6.0f} agent-steps/s  "
                   f"ETA {_fmt_eta(eta)}", flush=True)
         if stop:

@@ -16,7 +16,7 @@ except for its shape.
 ``planner="straight"`` (default) steers in a straight line (Euclidean
 distances) and gets stuck behind walls; ``planner="grid"`` uses geodesic
 distances on a 0.5 m occupancy grid (walls inflated by 0.45 m) from
-``scipy.sparse.csgraph`` Dijkstra, for both the assignment and a waypoint
+``scipy.sparse.csgraph`` Dijkstra (``sim/geodesic.py``), for both the assignment and a waypoint
 2 m down the shortest path.
 """
 
@@ -24,10 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geodesic import CELL, INFLATE, nearest_free_cell
 from .world import world_to_body
-
-CELL = 0.5          # planning grid cell (m)
-INFLATE = 0.45      # wall inflation (m): about the robot's half diagonal
 
 
 class GreedyBaseline:
@@ -39,42 +37,21 @@ class GreedyBaseline:
         self.env, self.planner = env, planner
         self._world = None            # the World the grid plan was made for
 
-    # ---- geodesic distance fields (grid planner) ----------------------------------
+    # ---- geodesic distance fields (grid planner, sim/geodesic.py) --------------------
     def _plan(self):
-        from scipy import ndimage
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
+        from .geodesic import GeodesicField
         w, env = self.env.world, self.env
-        f = int(round(CELL / 0.05))
-        nx, ny = w.raster.shape[0] // f, w.raster.shape[1] // f
-        occ = w.raster[:nx * f, :ny * f].reshape(nx, f, ny, f).any(axis=(1, 3))
-        r = int(np.ceil(INFLATE / CELL))
-        occ = ndimage.binary_dilation(occ, iterations=r)
-        free = ~occ
-        idx = np.arange(nx * ny).reshape(nx, ny)
-        rows, cols, wts = [], [], []
-        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):       # 8-connected, each edge once
-            j0, j1 = max(0, -dj), ny - max(0, dj)
-            a_idx, b_idx = idx[0:nx - di, j0:j1], idx[di:nx, j0 + dj:j1 + dj]
-            ok = free.ravel()[a_idx] & free.ravel()[b_idx]
-            rows.append(a_idx[ok])
-            cols.append(b_idx[ok])
-            wts.append(np.full(ok.sum(), CELL * np.hypot(di, dj)))
-        rows, cols, wts = map(np.concatenate, (rows, cols, wts))
-        graph = coo_matrix((wts, (rows, cols)), shape=(nx * ny, nx * ny)).tocsr()
-        self._grid = (nx, ny, w.bounds[0], w.bounds[1], free)
-        src = [self._cell(g) for g in env.goals]
-        self._dist = dijkstra(graph, directed=False, indices=src).reshape(len(src), nx, ny)
+        field = GeodesicField(w, env.goals, CELL, INFLATE)
+        nx, ny = field.shape
+        self._grid = (nx, ny, w.bounds[0], w.bounds[1], field.free)
+        self._dist = field.dist
 
     def _cell(self, p, free_only=True):
         nx, ny, x0, y0, free = self._grid
         i = int(np.clip((p[0] - x0) // CELL, 0, nx - 1))
         j = int(np.clip((p[1] - y0) // CELL, 0, ny - 1))
-        if free_only and not free[i, j]:           # snap to the nearest free cell
-            ii, jj = np.nonzero(free[max(0, i - 3):i + 4, max(0, j - 3):j + 4])
-            if len(ii):
-                k = np.argmin((ii + max(0, i - 3) - i) ** 2 + (jj + max(0, j - 3) - j) ** 2)
-                i, j = ii[k] + max(0, i - 3), jj[k] + max(0, j - 3)
+        if free_only:                              # snap to the nearest free cell
+            i, j = nearest_free_cell(free, i, j)
         return i * ny + j
 
     def _geo(self, p, g):

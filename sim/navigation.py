@@ -49,7 +49,13 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
 15-30 m and teaches nothing within this machine's budget:
 
 - ``shaping_progress`` [1 per m]: ``Phi(s') - Phi(s)`` with
-  ``Phi = -sum_{unreached g} min_r |p_r - g|`` (potential-based, gamma = 1 form),
+  ``Phi = -sum_{unreached g} min_r d(p_r, g)`` (potential-based, gamma = 1 form);
+  ``d`` is the straight-line distance (``shaping_metric="euclidean"``, the
+  default) or the shortest-path length around the walls
+  (``shaping_metric="geodesic"``, :class:`sim.geodesic.GeodesicField`, 0.5 m
+  grid computed at reset). The straight-line form rewards driving into a
+  wall that stands between a robot and its goal; the geodesic form rewards
+  heading for the door instead. Both read the map, which the policy does not.
 - ``shaping_goal`` [1]: +1 per goal newly reached.
 """
 
@@ -57,6 +63,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geodesic import GeodesicField
 from .terrains import BUILDERS, CURRICULUM
 from .world import ROBOT_SIZE, World, body_to_world, local_map_offsets, save_gif, write_in_body_frames
 
@@ -65,6 +72,7 @@ MAP_MODES = {"coarse": 2, "full": 1, "none": 0}
 DEFAULT_SCALES = {"termination": 10.0, "distance": 5.0, "motion": 1.0, "neighbor": -1.0,
                   "collision": -2.0, "shaping_progress": 1.0, "shaping_goal": 1.0}
 FAITHFUL = ("termination", "distance", "motion", "neighbor", "collision")
+SHAPING_METRICS = ("euclidean", "geodesic")
 
 
 def _count_range(name, v, lo, hi):
@@ -89,12 +97,15 @@ def goal_touch_distance(robot_pos, robot_yaw, goals):
 
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
-                 scales=None, shaping=True, robot_pos_before=None):
+                 scales=None, shaping=True, robot_pos_before=None, path_lengths=None):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
     goals (G, 2) m, reached_before/reached_now (G,) bool, collided (R,) bool,
     success bool, robot_pos_before (R, 2) m (needed for the progress shaping).
+    ``path_lengths``: None for Euclidean progress shaping, or a pair
+    ``(before (G,), now (G,))`` of each goal's shortest-path length (m) to its
+    nearest robot -- the geodesic field of ``shaping_metric="geodesic"``.
     Returns a dict term -> float; the reward is the sum of its values.
     """
     sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
@@ -120,7 +131,8 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     if shaping:
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when shaping=True")
-        phi0, phi1 = -nearest(robot_pos_before)[~reached_before].sum(), -dist[~reached_now].sum()
+        far0, far1 = (nearest(robot_pos_before), dist) if path_lengths is None else path_lengths
+        phi0, phi1 = -far0[~reached_before].sum(), -far1[~reached_now].sum()
         t["shaping_progress"] = sc["shaping_progress"] * float(phi1 - phi0)
         t["shaping_goal"] = sc["shaping_goal"] * float(np.sum(reached_now & ~reached_before))
     return t
@@ -216,7 +228,8 @@ class NavigationEnv:
     ``difficulty`` in [0, 1], ``local_map`` in ``{"coarse", "full", "none"}``,
     ``history_steps``/``history_stride`` for neighbour history, ``comm_radius``
     (m, None = all), ``time_limit_s``, ``shaping`` bool, ``reward_scales`` dict,
-    ``record`` (keep snapshots for :meth:`render`), ``curriculum_level`` start.
+    ``record`` (keep snapshots for :meth:`render`), ``curriculum_level`` start,
+    ``shaping_metric`` ``"euclidean"`` or ``"geodesic"`` (progress shaping distance).
     """
 
     task = "navigation"
@@ -226,7 +239,7 @@ class NavigationEnv:
     def __init__(self, n_robots=(1, 4), n_goals=(1, 4), terrain="open", seed=None, difficulty=0.5,
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
-                 curriculum_level=0):
+                 curriculum_level=0, shaping_metric="euclidean"):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -243,6 +256,8 @@ class NavigationEnv:
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
         if unknown:
             raise ValueError(f"reward_scales: unknown terms {sorted(unknown)}; known: {list(DEFAULT_SCALES)}")
+        if shaping_metric not in SHAPING_METRICS:
+            raise ValueError(f"shaping_metric must be one of {SHAPING_METRICS}, got {shaping_metric!r}")
         if not 0 <= int(curriculum_level) < len(CURRICULUM):
             raise ValueError(f"curriculum_level must be in [0, {len(CURRICULUM) - 1}], got {curriculum_level!r}")
         self.terrain, self.difficulty = terrain, float(difficulty)
@@ -250,6 +265,8 @@ class NavigationEnv:
         self.H, self.stride = int(history_steps), int(history_stride)
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
+        self.shaping_metric = shaping_metric
+        self._field = None                       # GeodesicField of the episode (geodesic shaping only)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.record, self.level = bool(record), int(curriculum_level)
         self.dt = 0.02 * self.decimation
@@ -299,7 +316,11 @@ class NavigationEnv:
             w.add_robot(p[0], p[1], th)
         self.world = w.finalize()
         R, G = len(spec["robot_pos"]), len(spec["goals"])
+        self._field = (GeodesicField(w, spec["goals"]) if self.shaping and self.shaping_metric == "geodesic"
+                       else None)
+        self._path_len = None if self._field is None else self._field.distance(w.robot_pos).min(0)  # (G,)
         self.current_terrain, self.goals = terrain, spec["goals"].astype(np.float64)
+        self.episode_level = self.level if self.terrain == "curriculum" else float("nan")
         self.n_agents, self.n_goals = R, G
         self._others = np.array([[j for j in range(R) if j != i] for i in range(R)], dtype=np.intp).reshape(R, R - 1)
         self.reached = np.zeros(G, dtype=bool)
@@ -326,8 +347,12 @@ class NavigationEnv:
             raise ValueError(f"actions must be finite, got {a!r}")
         return a.astype(np.float64, copy=False)
 
-    def step(self, actions):
-        """actions (A, 2) base-frame target positions (m) -> obs, reward (A,), terminated (A,), truncated (A,), info."""
+    def step(self, actions, observe=True):
+        """actions (A, 2) base-frame target positions (m) -> obs, reward (A,), terminated (A,), truncated (A,), info.
+
+        ``observe=False`` returns ``None`` for obs (a batch computes the
+        observations of all its envs at once with :func:`observe_batch`).
+        """
         if self.world is None or self.done:
             raise ValueError("episode not started or already ended: call reset()")
         a = np.clip(self.check_actions(actions), self.action_low, self.action_high)
@@ -346,8 +371,12 @@ class NavigationEnv:
         collided = w.contact_robot_wall | w.contact_robot_robot.any(1)
         self.collisions += int(collided.sum())
         success = bool(self.reached.all())
+        path_lengths = None
+        if self._field is not None:             # each goal's path length to its nearest robot, before / now
+            path_lengths = (self._path_len, self._field.distance(w.robot_pos).min(0))
+            self._path_len = path_lengths[1]
         terms = reward_terms(w.robot_pos, w.robot_vel, self.goals, reached0, self.reached, collided,
-                             success, self.dt, self.scales, self.shaping, pos0)
+                             success, self.dt, self.scales, self.shaping, pos0, path_lengths)
         r = float(sum(terms.values()))
         self.ep_return += r
         truncated = (not success) and self.steps >= self.max_steps
@@ -367,16 +396,26 @@ class NavigationEnv:
             elif not self.reached.any():
                 self.level = max(self.level - 1, 0)
         A = self.n_agents
-        return (self._obs(), np.full(A, r), np.full(A, success), np.full(A, truncated), info)
+        return (self._obs() if observe else None, np.full(A, r), np.full(A, success), np.full(A, truncated), info)
 
     def episode_metrics(self):
         """Metrics of the episode so far (for ``info["episodes"]`` of the batch)."""
         return {"return": self.ep_return, "length": self.steps, "success": bool(self.reached.all()),
                 "completion_time_s": self.completion_time_s, "goals_reached": int(self.reached.sum()),
                 "n_goals": self.n_goals, "n_robots": self.n_agents, "terrain": self.current_terrain,
-                "collisions": self.collisions}
+                "collisions": self.collisions, "level": self.episode_level}
 
     # ---- observation -----------------------------------------------------------
+    def entity_counts(self):
+        """Entities per category in the observation now: {"neighbors": A - 1, "goals": G}."""
+        return {"neighbors": self.n_agents - 1, "goals": self.n_goals}
+
+    @staticmethod
+    def observe_batch(envs, slots, counts):
+        """Observations of several envs in slot layout: :func:`observe_batch` with ``counts``
+        {"neighbors": K_n, "goals": K_g} the padded entity counts."""
+        return observe_batch(envs, slots, counts["neighbors"], counts["goals"])
+
     def robot_states(self):
         """Every robot's shared state vector now: (A, 7 + 2H), see :func:`robot_states`."""
         w = self.world
@@ -430,3 +469,72 @@ class NavigationEnv:
         ax.set_title(f"{self.current_terrain}: t = {self.steps * self.dt:.1f} s, "
                      f"{int(self.reached.sum())}/{self.n_goals} goals")
         return fig
+
+
+def observe_batch(envs, slots, n_neighbors, n_goals):
+    """The observations of several envs at once, in the slot layout of :class:`sim.vec.VecEnv`.
+
+    ``envs`` NavigationEnvs with the same observation layout, each with at
+    most ``slots`` robots; env ``e`` owns rows ``e * slots ...``. Entity axes
+    are padded to ``n_neighbors`` (>= max robots - 1) and ``n_goals`` (>= max
+    goals). Returns the batch dict (``local (E*slots, L)``, ``agent_mask``,
+    ``neighbors (E*slots, n_neighbors, 8 + 2H)`` + mask, ``goals (E*slots,
+    n_goals, 6)`` + mask), zeros in every padded row and entity.
+
+    Bit for bit the rows of :meth:`NavigationEnv._obs`: every quantity is the
+    same element-wise arithmetic on the same numbers, only laid out over all
+    envs' robots at once (the test ``test_observe_batch_matches_per_env_obs``).
+    """
+    E, M = len(envs), int(slots)
+    e0 = envs[0]
+    H, stride, L = e0.H, e0.stride, e0.local_dim
+    T = H * stride + 1
+    pos, vel, short = np.zeros((E, M, 2)), np.zeros((E, M, 2)), np.zeros((E, M, 2))
+    yaw, omega, frac = np.zeros((E, M)), np.zeros((E, M)), np.zeros((E, M))
+    hist = np.zeros((T, E, M, 2))
+    goals, reached = np.zeros((E, n_goals, 2)), np.zeros((E, n_goals))
+    live, goal_live = np.zeros((E, M), dtype=bool), np.zeros((E, n_goals), dtype=bool)
+    local = np.zeros((E, M, L))
+    for e, env in enumerate(envs):
+        w, A, G = env.world, env.n_agents, env.n_goals
+        pos[e, :A], yaw[e, :A], vel[e, :A], omega[e, :A] = w.robot_pos, w.robot_yaw, w.robot_vel, w.robot_omega
+        short[e, :A], hist[:, e, :A] = env.short_goal_w, env.hist[-T:]
+        frac[e, :A] = 1.0 - env.steps / env.max_steps
+        goals[e, :G], reached[e, :G] = env.goals, env.reached
+        live[e, :A], goal_live[e, :G] = True, True
+        if env.n_map:
+            local[e, :A, 6:] = w.local_map(env.map_stride).reshape(A, -1)
+    N = E * M
+    c, s = np.cos(yaw).reshape(N), np.sin(yaw).reshape(N)
+    local = local.reshape(N, L)
+    write_in_body_frames(local[:, 0:2], vel.reshape(N, 2), c, s)
+    local[:, 2] = omega.reshape(N)
+    write_in_body_frames(local[:, 3:5], (short - pos).reshape(N, 2), c, s)
+    local[:, 5] = frac.reshape(N)
+    states = robot_states(pos.reshape(N, 2), yaw.reshape(N), vel.reshape(N, 2), hist.reshape(T, N, 2),
+                          short.reshape(N, 2), H, stride).reshape(E, M, -1)
+    others = np.array([[j for j in range(M) if j != i] for i in range(M)], dtype=np.intp).reshape(M, M - 1)
+    S = states.shape[2]
+    nb, nb_mask = neighbor_features(states.reshape(N, S), states[:, others].reshape(N, M - 1, S), H,
+                                    e0.comm_radius)
+    # neighbour k of a live ego is live iff k < (robots of its env) - 1: others are in index order
+    real = (np.arange(M - 1)[None, None, :] < (live.sum(1) - 1)[:, None, None]) & live[:, :, None]
+    nb_mask &= real.reshape(N, M - 1)
+    nb[~nb_mask] = 0.0
+    K = int(n_neighbors)
+    if K > M - 1:
+        nb = np.concatenate([nb, np.zeros((N, K - (M - 1), nb.shape[2]))], 1)
+        nb_mask = np.concatenate([nb_mask, np.zeros((N, K - (M - 1)), dtype=bool)], 1)
+    nb, nb_mask = nb[:, :K], nb_mask[:, :K]
+    gl = np.empty((E, M, n_goals, 6))
+    gl_flat = gl.reshape(N, n_goals, 6)
+    write_in_body_frames(gl_flat[..., 0:2], (goals[:, None, :, :] - pos[:, :, None, :]).reshape(N, n_goals, 2), c, s)
+    dist = np.hypot(gl[..., 0], gl[..., 1])
+    gl[..., 2] = dist
+    gl[..., 3:5] = gl[..., 0:2] / np.maximum(dist, 1e-9)[..., None]
+    gl[..., 5] = reached[:, None, :]
+    gl_mask = (live[:, :, None] & goal_live[:, None, :]).reshape(N, n_goals)
+    gl_flat[~gl_mask] = 0.0
+    local[~live.reshape(N)] = 0.0
+    return {"local": local, "agent_mask": live.reshape(N), "neighbors": nb, "neighbors_mask": nb_mask,
+            "goals": gl_flat, "goals_mask": gl_mask}

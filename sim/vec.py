@@ -35,6 +35,9 @@ class VecEnv:
         self._max_entities = {c: (self.max_agents - 1 if c == "neighbors" else getattr(e0, "max_goals", 0))
                               for c in self.entity_dims}
         self._obs = None
+        # Tasks that can observe all their envs at once (NavigationEnv.observe_batch) are
+        # stepped without per-env observations; the batch is built in one pass.
+        self._observe_batch = getattr(type(e0), "observe_batch", None)
 
     def progress_state(self) -> dict:
         """JSON-able state of each env's episode stream and curriculum level.
@@ -60,24 +63,47 @@ class VecEnv:
         self._obs = [env.reset() for env in self.envs]
         return self._batch(self._obs)
 
-    def _batch(self, obs_list, like=None):
-        M, N = self.max_agents, self.n_slots
-        K = {c: max(o[c].shape[1] for o in obs_list + (like or [])) for c in self.entity_dims}
+    def _pad_counts(self, counts):
+        """Padded entity count per category: the max of ``counts`` (dicts), at least the fixed pad."""
+        K = {c: max(k[c] for k in counts) for c in self.entity_dims}
         if self.fixed_entity_pad:
             K = {c: max(K[c], self._max_entities[c]) for c in K}
+        return K
+
+    def _batch(self, obs_list, like=None):
+        N = self.n_slots
+        K = self._pad_counts([{c: o[c].shape[1] for c in self.entity_dims} for o in obs_list + (like or [])])
         out = {"local": np.zeros((N, self.local_dim)), "agent_mask": np.zeros(N, dtype=bool)}
         for c, d in self.entity_dims.items():
             out[c] = np.zeros((N, K[c], d))
             out[c + "_mask"] = np.zeros((N, K[c]), dtype=bool)
         for e, o in enumerate(obs_list):
-            A = o["local"].shape[0]
-            sl = slice(e * M, e * M + A)
-            out["local"][sl] = o["local"]
-            out["agent_mask"][sl] = True
-            for c in self.entity_dims:
-                k = o[c].shape[1]
-                out[c][sl, :k] = o[c]
-                out[c + "_mask"][sl, :k] = o[c + "_mask"]
+            self._write_rows(out, e, o)
+        return out
+
+    def _write_rows(self, out, e, o):
+        """Put env ``e``'s own obs ``o`` into its slots of the batch ``out`` (zeros elsewhere in them)."""
+        M, A = self.max_agents, o["local"].shape[0]
+        sl, own = slice(e * M, e * M + A), slice(e * M, (e + 1) * M)
+        out["local"][own] = 0.0
+        out["local"][sl] = o["local"]
+        out["agent_mask"][own] = False
+        out["agent_mask"][sl] = True
+        for c in self.entity_dims:
+            k = o[c].shape[1]
+            out[c][own], out[c + "_mask"][own] = 0.0, False
+            out[c][sl, :k] = o[c]
+            out[c + "_mask"][sl, :k] = o[c + "_mask"]
+
+    @staticmethod
+    def _pad_entities(batch, K):
+        """``batch`` with each category's entity axis zero-padded to ``K[c]``."""
+        out = dict(batch)
+        for c, k in K.items():
+            extra = k - batch[c].shape[1]
+            if extra > 0:
+                out[c] = np.concatenate([batch[c], np.zeros((len(batch[c]), extra) + batch[c].shape[2:])], 1)
+                out[c + "_mask"] = np.concatenate([batch[c + "_mask"], np.zeros((len(batch[c]), extra), bool)], 1)
         return out
 
     def step(self, actions):
@@ -98,6 +124,8 @@ class VecEnv:
         for e, ae in enumerate(per_env):
             if not np.all(np.isfinite(ae)):
                 raise ValueError(f"actions of env {e} (slots {e * M}..{e * M + len(ae) - 1}) must be finite")
+        if self._observe_batch is not None:
+            return self._step_batched(per_env)
         N = self.n_slots
         rew, term, trunc = np.zeros(N), np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
         episodes, final = [], []
@@ -115,3 +143,29 @@ class VecEnv:
         # none did, obs itself is the last observation of every episode.
         info = {"episodes": episodes, "final_obs": self._batch(final, like=self._obs) if episodes else obs}
         return obs, rew, term, trunc, info
+
+    def _step_batched(self, per_env):
+        """:meth:`step` for tasks with ``observe_batch``: the same outputs, bit for bit."""
+        M, N = self.max_agents, self.n_slots
+        rew, term, trunc = np.zeros(N), np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
+        ended = []
+        for e, (env, ae) in enumerate(zip(self.envs, per_env)):
+            _, r, te, tr, _ = env.step(ae, observe=False)
+            sl = slice(e * M, e * M + env.n_agents)
+            rew[sl], term[sl], trunc[sl] = r, te, tr
+            if te[0] or tr[0]:
+                ended.append(e)
+        K = self._pad_counts([env.entity_counts() for env in self.envs])
+        final = self._observe_batch(self.envs, M, K)          # every env's last observation
+        if not ended:
+            return final, rew, term, trunc, {"episodes": [], "final_obs": final}
+        episodes, fresh = [], {}
+        for e in ended:
+            episodes.append(dict(env=e, **self.envs[e].episode_metrics()))
+            fresh[e] = self.envs[e].reset()
+        K = self._pad_counts([K] + [env.entity_counts() for env in self.envs])
+        final = self._pad_entities(final, K)
+        obs = {k: v.copy() for k, v in final.items()}
+        for e, o in fresh.items():
+            self._write_rows(obs, e, o)
+        return obs, rew, term, trunc, {"episodes": episodes, "final_obs": final}

@@ -346,3 +346,67 @@ def test_resume_continues_the_episode_stream_and_curriculum(tmp_path):
     assert other.progress_state() == saved
     with pytest.raises(ValueError, match="for 2 envs"):
         sim.make_vec("navigation", n_envs=3, seed=3, **opts).restore_progress(saved)
+
+
+@pytest.mark.parametrize("comm_radius", [None, 3.0])
+def test_observe_batch_matches_per_env_obs(comm_radius):
+    """The batched observation equals each env's own _obs bit for bit, zeros in the padding."""
+    from sim.navigation import NavigationEnv, observe_batch
+    envs = [NavigationEnv(n_robots=(1, 4), n_goals=(1, 4), terrain=t, seed=k, comm_radius=comm_radius,
+                          record=False)
+            for k, t in enumerate(["open", "rooms", "obstacles", "open", "cross_corridor"])]
+    rng = np.random.default_rng(0)
+    for env in envs:
+        env.reset()
+        for _ in range(int(rng.integers(1, 12))):
+            env.step(rng.uniform(-2, 2, size=(env.n_agents, 2)))
+    M = 4
+    for Kn, Kg in [(3, 4), (5, 6)]:
+        batch = observe_batch(envs, M, Kn, Kg)
+        assert batch["neighbors"].shape[1] == Kn and batch["goals"].shape[1] == Kg
+        for e, env in enumerate(envs):
+            o, A = env._obs(), env.n_agents
+            rows = slice(e * M, e * M + A)
+            np.testing.assert_array_equal(batch["local"][rows], o["local"])
+            assert batch["agent_mask"][rows].all() and not batch["agent_mask"][e * M + A:(e + 1) * M].any()
+            assert not batch["local"][e * M + A:(e + 1) * M].any()
+            for c in ("neighbors", "goals"):
+                k = o[c].shape[1]
+                np.testing.assert_array_equal(batch[c][rows, :k], o[c])
+                np.testing.assert_array_equal(batch[c + "_mask"][rows, :k], o[c + "_mask"])
+                assert not batch[c][rows, k:].any() and not batch[c + "_mask"][rows, k:].any()
+                assert not batch[c][e * M + A:(e + 1) * M].any()
+
+
+@pytest.mark.parametrize("fixed_entity_pad", [False, True])
+def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
+    """VecEnv's one-pass observation path gives the per-env path's outputs bit for bit,
+    auto-resets (final_obs, episodes) included."""
+    import sim
+
+    def make():
+        return sim.make_vec("navigation", n_envs=3, seed=5, n_robots=(1, 4), n_goals=(1, 4),
+                            terrain="curriculum", time_limit_s=1.5, record=False,
+                            fixed_entity_pad=fixed_entity_pad)
+    fast, slow = make(), make()
+    assert fast._observe_batch is not None
+    slow._observe_batch = None                      # force the per-env path
+    o_f, o_s = fast.reset(), slow.reset()
+    rng = np.random.default_rng(1)
+    n_ended = 0
+    for _ in range(40):
+        a = rng.uniform(-2, 2, size=(fast.n_slots, 2))
+        out_f, out_s = fast.step(a), slow.step(a)
+        for x, y in zip(out_f[1:4], out_s[1:4]):                 # reward, terminated, truncated
+            np.testing.assert_array_equal(x, y)
+        for got, want in ((out_f[0], out_s[0]), (out_f[4]["final_obs"], out_s[4]["final_obs"])):
+            assert got.keys() == want.keys()
+            for k in got:
+                np.testing.assert_array_equal(got[k], want[k])
+        assert len(out_f[4]["episodes"]) == len(out_s[4]["episodes"])
+        for ep_f, ep_s in zip(out_f[4]["episodes"], out_s[4]["episodes"]):
+            assert ep_f.keys() == ep_s.keys()
+            for k in ep_f:
+                assert ep_f[k] == ep_s[k] or (ep_f[k] != ep_f[k] and ep_s[k] != ep_s[k]), k   # NaN == NaN
+        n_ended += len(out_f[4]["episodes"])
+    assert n_ended >= 3                             # resets were exercised

@@ -1,0 +1,112 @@
+"""Geodesic (shortest-path) distance fields on a world's wall raster.
+
+Used by the grid planner of the scripted baseline (``sim/baseline.py``) and
+by the optional geodesic progress shaping of the navigation task
+(``shaping_metric="geodesic"`` in ``sim/navigation.py``). Both are
+*privileged*: they read the whole wall map, which no policy observes.
+
+Grid: cells of ``cell`` m (0.5 by default) over the world bounds, a cell is
+blocked when any 0.05 m raster cell in it is a wall, then blocked cells are
+dilated by ``inflate`` m (about the robot's half diagonal) so the free space
+is where a robot centre can go. Distances: Dijkstra on the 8-connected free
+cells (``scipy.sparse.csgraph``), edge lengths ``cell`` and ``cell * sqrt 2``.
+
+World frame throughout; cell ``[i, j]`` has its centre at
+``(x0 + (i + 0.5) cell, y0 + (j + 0.5) cell)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+CELL = 0.5          # planning grid cell (m)
+INFLATE = 0.45      # wall inflation (m): about the robot's half diagonal
+
+
+def free_grid(world, cell=CELL, inflate=INFLATE):
+    """Free cells ``(nx, ny)`` bool of ``world`` (finalized), see the module docstring."""
+    from scipy import ndimage
+    f = int(round(cell / 0.05))
+    nx, ny = world.raster.shape[0] // f, world.raster.shape[1] // f
+    occ = world.raster[:nx * f, :ny * f].reshape(nx, f, ny, f).any(axis=(1, 3))
+    r = int(np.ceil(inflate / cell))
+    return ~ndimage.binary_dilation(occ, iterations=r)
+
+
+def grid_graph(free, cell=CELL):
+    """Sparse (nx*ny, nx*ny) CSR graph of the 8-connected free cells, each edge once."""
+    from scipy.sparse import coo_matrix
+    nx, ny = free.shape
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    rows, cols, wts = [], [], []
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        j0, j1 = max(0, -dj), ny - max(0, dj)
+        a_idx, b_idx = idx[0:nx - di, j0:j1], idx[di:nx, j0 + dj:j1 + dj]
+        ok = free.ravel()[a_idx] & free.ravel()[b_idx]
+        rows.append(a_idx[ok])
+        cols.append(b_idx[ok])
+        wts.append(np.full(ok.sum(), cell * np.hypot(di, dj)))
+    rows, cols, wts = map(np.concatenate, (rows, cols, wts))
+    return coo_matrix((wts, (rows, cols)), shape=(nx * ny, nx * ny)).tocsr()
+
+
+def nearest_free_cell(free, i, j, reach=3):
+    """(i, j) itself when free, else the nearest free cell within ``reach`` cells (or itself)."""
+    if free[i, j]:
+        return i, j
+    i0, j0 = max(0, i - reach), max(0, j - reach)
+    ii, jj = np.nonzero(free[i0:i + reach + 1, j0:j + reach + 1])
+    if not len(ii):
+        return i, j
+    k = np.argmin((ii + i0 - i) ** 2 + (jj + j0 - j) ** 2)
+    return ii[k] + i0, jj[k] + j0
+
+
+class GeodesicField:
+    """Shortest-path distance (m) from any point to each of ``targets (P, 2)`` m.
+
+    ``dist (P, nx, ny)`` is the Dijkstra distance from each target's (nearest
+    free) cell, ``inf`` where unreachable. :meth:`distance` interpolates it
+    bilinearly between cell centres, after filling blocked cells with their
+    nearest free cell's value plus the gap, so the value is finite and smooth
+    next to walls. Unreachable points fall back to ``1e3`` m plus the
+    Euclidean distance (so a reward built on it stays finite).
+    """
+
+    def __init__(self, world, targets, cell=CELL, inflate=INFLATE):
+        from scipy import ndimage
+        from scipy.sparse.csgraph import dijkstra
+        self.cell = float(cell)
+        self.x0, self.y0 = float(world.bounds[0]), float(world.bounds[1])
+        self.free = free_grid(world, cell, inflate)
+        nx, ny = self.shape = self.free.shape
+        self.targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        src = [int(np.dot(nearest_free_cell(self.free, *self.cell_of(t)), (ny, 1))) for t in self.targets]
+        self.dist = dijkstra(grid_graph(self.free, cell), directed=False, indices=src).reshape(len(src), nx, ny)
+        gap, (ii, jj) = ndimage.distance_transform_edt(~self.free, return_indices=True)
+        filled = self.dist[:, ii, jj] + self.cell * gap[None]
+        self._filled = np.where(np.isfinite(filled), filled, np.nan)
+
+    def cell_of(self, p):
+        """Grid cell (i, j) containing point p (2,) m, clipped to the grid."""
+        nx, ny = self.shape
+        return (int(np.clip((p[0] - self.x0) // self.cell, 0, nx - 1)),
+                int(np.clip((p[1] - self.y0) // self.cell, 0, ny - 1)))
+
+    def distance(self, points):
+        """Geodesic distance (m) from points (N, 2) to every target: (N, P)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        nx, ny = self.shape
+        u = np.clip((pts[:, 0] - self.x0) / self.cell - 0.5, 0.0, nx - 1.0)
+        v = np.clip((pts[:, 1] - self.y0) / self.cell - 0.5, 0.0, ny - 1.0)
+        i0 = np.minimum(u.astype(np.intp), nx - 2) if nx > 1 else np.zeros(len(u), np.intp)
+        j0 = np.minimum(v.astype(np.intp), ny - 2) if ny > 1 else np.zeros(len(v), np.intp)
+        fu, fv = (u - i0)[None], (v - j0)[None]
+        i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
+        F = self._filled
+        d = ((1 - fu) * (1 - fv) * F[:, i0, j0] + fu * (1 - fv) * F[:, i1, j0]
+             + (1 - fu) * fv * F[:, i0, j1] + fu * fv * F[:, i1, j1]).T            # (N, P)
+        if np.isnan(d).any():                     # unreachable: large but finite, still decreasing with distance
+            euclid = np.hypot(*(pts[:, None, :] - self.targets[None, :, :]).transpose(2, 0, 1))
+            d = np.where(np.isnan(d), 1e3 + euclid, d)
+        return d
