@@ -88,12 +88,74 @@ def _count_range(name, v, lo, hi):
 
 
 def goal_touch_distance(robot_pos, robot_yaw, goals):
-    """Distance (m) from each goal centre to each robot's rectangle: (R, 2), (R,), (G, 2) -> (R, G)."""
-    d = goals[None, :, :] - robot_pos[:, None, :]
-    c, s = np.cos(robot_yaw)[:, None], np.sin(robot_yaw)[:, None]
+    """Distance (m) from each goal centre to each robot's rectangle: (R, 2), (R,), (G, 2) -> (R, G).
+
+    Leading batch axes broadcast: (E, R, 2), (E, R), (E, G, 2) -> (E, R, G).
+    """
+    d = goals[..., None, :, :] - robot_pos[..., :, None, :]
+    c, s = np.cos(robot_yaw)[..., None], np.sin(robot_yaw)[..., None]
     qx, qy = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
     return np.hypot(np.maximum(np.abs(qx) - ROBOT_SIZE[0] / 2, 0.0),
                     np.maximum(np.abs(qy) - ROBOT_SIZE[1] / 2, 0.0))
+
+
+def ordered_sum(x):
+    """Sum over the last axis, left to right: ``(..., n) -> (...)``.
+
+    Padded entries are 0.0, and adding 0.0 leaves a float unchanged, so a
+    row's sum does not depend on how much padding follows it (numpy's
+    pairwise ``sum`` regroups from 8 elements on). The batched and single-env
+    rewards agree bit for bit because both sum with this.
+    """
+    out = np.zeros(x.shape[:-1])
+    for k in range(x.shape[-1]):
+        out = out + x[..., k]
+    return out
+
+
+def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
+                       collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
+                       path_lengths=None):
+    """Team reward terms of one decision for E envs at once, padded: each term (E,).
+
+    robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
+    robot_live (E, R) bool marking real robots; goals (E, G, 2) m with
+    goal_live (E, G); reached_before/reached_now (E, G) bool; collided (E, R)
+    bool; success (E,) bool; path_lengths None or ``(before (E, G), now (E,
+    G))``. Padded robots and goals may hold anything. See :func:`reward_terms`.
+    """
+    sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
+    n_robots = robot_live.sum(1)                                       # (E,)
+
+    def nearest(p):        # (E, G) distance from each goal to its nearest live robot centre
+        d = goals[:, None, :, :] - p[:, :, None, :]
+        dist = np.sqrt((d * d).sum(-1))                               # (E, R, G)
+        return np.where(robot_live[:, :, None], dist, np.inf).min(1)
+    dist = nearest(robot_pos)
+    R = robot_pos.shape[1]
+    d = robot_pos[:, :, None, :] - robot_pos[:, None, :, :]
+    dd = (d * d).sum(-1)                                               # (E, R, R)
+    dd[:, np.arange(R), np.arange(R)] = np.inf
+    dd = np.where(robot_live[:, None, :], dd, np.inf)
+    close = (dd.min(2) < 1.0) & robot_live
+    speed = np.sqrt((robot_vel * robot_vel).sum(-1))
+    open_now = goal_live & ~reached_now
+    t = {"termination": sc["termination"] * success.astype(np.float64),
+         "distance": sc["distance"] * dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2), 0.0)),
+         "motion": sc["motion"] * dt * ordered_sum(np.where(robot_live, np.minimum(speed, 1.0), 0.0)) / n_robots,
+         "neighbor": sc["neighbor"] * dt * (np.count_nonzero(close, axis=1) / n_robots),
+         "collision": sc["collision"] * dt * np.count_nonzero(collided & robot_live, axis=1) / n_robots}
+    if shaping:
+        if robot_pos_before is None:
+            raise ValueError("robot_pos_before is required when shaping=True")
+        far0, far1 = (nearest(robot_pos_before), dist) if path_lengths is None else path_lengths
+        open_before = goal_live & ~reached_before
+        phi0 = -ordered_sum(np.where(open_before, far0, 0.0))
+        phi1 = -ordered_sum(np.where(open_now, far1, 0.0))
+        t["shaping_progress"] = sc["shaping_progress"] * (phi1 - phi0)
+        t["shaping_goal"] = sc["shaping_goal"] * np.count_nonzero(reached_now & ~reached_before & goal_live,
+                                                                  axis=1).astype(np.float64)
+    return t
 
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
@@ -106,36 +168,17 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     ``path_lengths``: None for Euclidean progress shaping, or a pair
     ``(before (G,), now (G,))`` of each goal's shortest-path length (m) to its
     nearest robot -- the geodesic field of ``shaping_metric="geodesic"``.
-    Returns a dict term -> float; the reward is the sum of its values.
+    Returns a dict term -> float; the reward is the sum of its values. (One
+    env of :func:`reward_terms_batch`.)
     """
-    sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
-
-    def nearest(p):        # (G,) distance from each goal to its nearest robot centre
-        d = goals[None, :, :] - p[:, None, :]
-        return np.sqrt((d * d).sum(-1)).min(0)
-    dist = nearest(robot_pos)
-    R = len(robot_pos)
-    if R > 1:
-        d = robot_pos[:, None, :] - robot_pos[None, :, :]
-        dd = (d * d).sum(-1)
-        dd[np.diag_indices(R)] = np.inf
-        close_frac = float(np.count_nonzero(dd.min(1) < 1.0)) / R
-    else:
-        close_frac = 0.0
-    speed = np.sqrt((robot_vel * robot_vel).sum(-1))
-    t = {"termination": sc["termination"] * float(success),
-         "distance": sc["distance"] * dt * float(np.exp(-dist[~reached_now] ** 2).sum()),
-         "motion": sc["motion"] * dt * float(np.minimum(speed, 1.0).sum()) / R,
-         "neighbor": sc["neighbor"] * dt * close_frac,
-         "collision": sc["collision"] * dt * float(np.count_nonzero(collided)) / R}
-    if shaping:
-        if robot_pos_before is None:
-            raise ValueError("robot_pos_before is required when shaping=True")
-        far0, far1 = (nearest(robot_pos_before), dist) if path_lengths is None else path_lengths
-        phi0, phi1 = -far0[~reached_before].sum(), -far1[~reached_now].sum()
-        t["shaping_progress"] = sc["shaping_progress"] * float(phi1 - phi0)
-        t["shaping_goal"] = sc["shaping_goal"] * float(np.sum(reached_now & ~reached_before))
-    return t
+    robot_pos = np.asarray(robot_pos, dtype=np.float64)
+    R, G = len(robot_pos), len(goals)
+    one = lambda x: None if x is None else np.asarray(x)[None]         # noqa: E731  add the env axis
+    t = reward_terms_batch(one(robot_pos), one(robot_vel), np.ones((1, R), bool), one(goals),
+                           np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
+                           np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
+                           None if path_lengths is None else tuple(one(x) for x in path_lengths))
+    return {k: float(v[0]) for k, v in t.items()}
 
 
 def state_dim(history_steps=3):
@@ -352,9 +395,24 @@ class NavigationEnv:
 
         ``observe=False`` returns ``None`` for obs (a batch computes the
         observations of all its envs at once with :func:`observe_batch`).
+        One env of :func:`step_batch`, so a batch and a lone env step alike.
         """
-        if self.world is None or self.done:
-            raise ValueError("episode not started or already ended: call reset()")
+        level = self.level
+        r, success, truncated, terms = step_batch([self], [actions])
+        r, success, truncated = float(r[0]), bool(success[0]), bool(truncated[0])
+        info = {"success": success, "completion_time_s": self.completion_time_s,
+                "goals_reached": int(self.reached.sum()), "n_goals": self.n_goals,
+                "n_robots": self.n_agents, "time_s": self.steps * self.dt, "terrain": self.current_terrain,
+                "level": level, "collisions": self.collisions,
+                "reward_terms": {k: float(v[0]) for k, v in terms.items()}}
+        A = self.n_agents
+        return (self._obs() if observe else None, np.full(A, r), np.full(A, success), np.full(A, truncated), info)
+
+    def _begin_step(self, actions):
+        """Apply validated actions and run the physics of one decision.
+
+        Returns ``(robot_pos_before (A, 2) m, reached_before (G,), collided (A,))``.
+        """
         a = np.clip(self.check_actions(actions), self.action_low, self.action_high)
         n = np.hypot(a[:, 0], a[:, 1])
         a = a * np.minimum(1.0, 2.0 / np.maximum(n, 1e-12))[:, None]          # at most 2 m
@@ -367,36 +425,26 @@ class NavigationEnv:
         self.steps += 1
         self.hist[:-1] = self.hist[1:].copy()                      # shift the position history
         self.hist[-1] = w.robot_pos
-        self._update_reached()
         collided = w.contact_robot_wall | w.contact_robot_robot.any(1)
         self.collisions += int(collided.sum())
-        success = bool(self.reached.all())
-        path_lengths = None
-        if self._field is not None:             # each goal's path length to its nearest robot, before / now
-            path_lengths = (self._path_len, self._field.distance(w.robot_pos).min(0))
-            self._path_len = path_lengths[1]
-        terms = reward_terms(w.robot_pos, w.robot_vel, self.goals, reached0, self.reached, collided,
-                             success, self.dt, self.scales, self.shaping, pos0, path_lengths)
-        r = float(sum(terms.values()))
-        self.ep_return += r
+        return pos0, reached0, collided
+
+    def _end_step(self, reward, success):
+        """Book the decision's reward, end the episode on success or time-out; returns truncated."""
+        self.ep_return += reward
         truncated = (not success) and self.steps >= self.max_steps
         if success:
             self.completion_time_s = self.steps * self.dt
         self.done = success or truncated
         if self.record:
-            self._snaps.append(w.snapshot())
+            self._snaps.append(self.world.snapshot())
             self._reached_seq.append(self.reached.copy())
-        info = {"success": success, "completion_time_s": self.completion_time_s,
-                "goals_reached": int(self.reached.sum()), "n_goals": self.n_goals,
-                "n_robots": self.n_agents, "time_s": self.steps * self.dt, "terrain": self.current_terrain,
-                "level": self.level, "collisions": self.collisions, "reward_terms": terms}
         if self.done and self.terrain == "curriculum":            # the terrain curriculum
             if success:
                 self.level = min(self.level + 1, len(CURRICULUM) - 1)
             elif not self.reached.any():
                 self.level = max(self.level - 1, 0)
-        A = self.n_agents
-        return (self._obs() if observe else None, np.full(A, r), np.full(A, success), np.full(A, truncated), info)
+        return truncated
 
     def episode_metrics(self):
         """Metrics of the episode so far (for ``info["episodes"]`` of the batch)."""
@@ -409,6 +457,11 @@ class NavigationEnv:
     def entity_counts(self):
         """Entities per category in the observation now: {"neighbors": A - 1, "goals": G}."""
         return {"neighbors": self.n_agents - 1, "goals": self.n_goals}
+
+    @staticmethod
+    def step_batch(envs, actions):
+        """Step several envs at once: :func:`step_batch`."""
+        return step_batch(envs, actions)
 
     @staticmethod
     def observe_batch(envs, slots, counts):
@@ -538,3 +591,48 @@ def observe_batch(envs, slots, n_neighbors, n_goals):
     local[~live.reshape(N)] = 0.0
     return {"local": local, "agent_mask": live.reshape(N), "neighbors": nb, "neighbors_mask": nb_mask,
             "goals": gl_flat, "goals_mask": gl_mask}
+
+
+def step_batch(envs, actions):
+    """Step several NavigationEnvs (same options) by one decision; rewards computed at once.
+
+    ``actions`` one (A_e, 2) array per env (see :meth:`NavigationEnv.step`);
+    all are validated before any env moves, so a bad one raises ValueError
+    and changes nothing. Returns ``reward (E,)``, ``success (E,)`` bool,
+    ``truncated (E,)`` bool and the reward terms ``{term: (E,)}``.
+    """
+    for env, a in zip(envs, actions):
+        if env.world is None or env.done:
+            raise ValueError("episode not started or already ended: call reset()")
+        env.check_actions(a)
+    begun = [env._begin_step(a) for env, a in zip(envs, actions)]
+    E, e0 = len(envs), envs[0]
+    R, G = max(env.n_agents for env in envs), max(env.n_goals for env in envs)
+    pos, vel, pos0 = np.zeros((E, R, 2)), np.zeros((E, R, 2)), np.zeros((E, R, 2))
+    yaw, live, collided = np.zeros((E, R)), np.zeros((E, R), bool), np.zeros((E, R), bool)
+    goals, goal_live, reached0 = np.zeros((E, G, 2)), np.zeros((E, G), bool), np.zeros((E, G), bool)
+    for e, (env, (p0, r0, col)) in enumerate(zip(envs, begun)):
+        w, A, Ge = env.world, env.n_agents, env.n_goals
+        pos[e, :A], vel[e, :A], yaw[e, :A], pos0[e, :A] = w.robot_pos, w.robot_vel, w.robot_yaw, p0
+        live[e, :A], collided[e, :A] = True, col
+        goals[e, :Ge], goal_live[e, :Ge], reached0[e, :Ge] = env.goals, True, r0
+    touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
+    reached = (reached0 | touched.any(1)) & goal_live
+    success = (reached | ~goal_live).all(1)
+    path_lengths = None
+    if e0._field is not None:                 # each goal's path length to its nearest robot, before / now
+        before, now = np.zeros((E, G)), np.zeros((E, G))
+        for e, env in enumerate(envs):
+            Ge = env.n_goals
+            before[e, :Ge] = env._path_len
+            env._path_len = env._field.distance(env.world.robot_pos).min(0)
+            now[e, :Ge] = env._path_len
+        path_lengths = (before, now)
+    terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
+                               e0.dt, e0.scales, e0.shaping, pos0, path_lengths)
+    reward = sum(terms.values())
+    truncated = np.zeros(E, bool)
+    for e, env in enumerate(envs):
+        env.reached = reached[e, :env.n_goals].copy()
+        truncated[e] = env._end_step(float(reward[e]), bool(success[e]))
+    return reward, success, truncated, terms

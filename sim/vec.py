@@ -35,9 +35,11 @@ class VecEnv:
         self._max_entities = {c: (self.max_agents - 1 if c == "neighbors" else getattr(e0, "max_goals", 0))
                               for c in self.entity_dims}
         self._obs = None
-        # Tasks that can observe all their envs at once (NavigationEnv.observe_batch) are
-        # stepped without per-env observations; the batch is built in one pass.
+        # Tasks that can step and observe all their envs at once (NavigationEnv.step_batch,
+        # .observe_batch) are stepped in one pass, without per-env observations.
         self._observe_batch = getattr(type(e0), "observe_batch", None)
+        if not hasattr(type(e0), "step_batch"):
+            self._observe_batch = None
 
     def progress_state(self) -> dict:
         """JSON-able state of each env's episode stream and curriculum level.
@@ -149,11 +151,11 @@ class VecEnv:
         M, N = self.max_agents, self.n_slots
         rew, term, trunc = np.zeros(N), np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
         ended = []
-        for e, (env, ae) in enumerate(zip(self.envs, per_env)):
-            _, r, te, tr, _ = env.step(ae, observe=False)
+        r, success, truncated, _ = type(self.envs[0]).step_batch(self.envs, per_env)
+        for e, env in enumerate(self.envs):
             sl = slice(e * M, e * M + env.n_agents)
-            rew[sl], term[sl], trunc[sl] = r, te, tr
-            if te[0] or tr[0]:
+            rew[sl], term[sl], trunc[sl] = r[e], success[e], truncated[e]
+            if success[e] or truncated[e]:
                 ended.append(e)
         K = self._pad_counts([env.entity_counts() for env in self.envs])
         final = self._observe_batch(self.envs, M, K)          # every env's last observation
