@@ -1,6 +1,6 @@
 """Benchmark: navigation decisions per second (physics + observations, no policy), with per-part costs.
 
-    python benchmarks/bench_sim.py                  # 16 envs x 4 robots, 200 batch steps
+    python benchmarks/bench_sim.py                  # 16 envs x 4 robots, 3 rounds x 200 batch steps per path
     python benchmarks/bench_sim.py --envs 16 --robots 4 --steps 200 --local-map coarse
     python benchmarks/bench_sim.py --task centroid          # centroid envs (body-velocity actions)
     python benchmarks/bench_sim.py --mpc --robots 2 4 --seeds 5 --rho-margin 0 0.1
@@ -72,7 +72,8 @@ def main(argv=None):
     p.add_argument("--envs", type=int, default=16)
     p.add_argument("--robots", type=int, nargs="+", default=None)
     p.add_argument("--goals", type=int, default=4)
-    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--steps", type=int, default=200, help="batch steps per round")
+    p.add_argument("--rounds", type=int, default=3, help="rounds per path (median reported)")
     p.add_argument("--terrain", default="open")
     p.add_argument("--local-map", default="coarse", choices=("coarse", "full", "none"))
     args = p.parse_args(argv)
@@ -83,21 +84,36 @@ def main(argv=None):
     if args.task == "centroid":
         return centroid_speed(args)
 
-    venv = sim.make_vec("navigation", args.envs, seed=0, n_robots=args.robots, n_goals=args.goals,
-                        terrain=args.terrain, local_map=args.local_map)
-    obs = venv.reset()
+    def make_batch(batched):
+        v = sim.make_vec("navigation", args.envs, seed=0, n_robots=args.robots, n_goals=args.goals,
+                         terrain=args.terrain, local_map=args.local_map, record=False)
+        if not batched:
+            v._observe_batch = None           # the per-env path: env.step + _obs, then batching
+        v.reset()
+        return v
+
     rng = np.random.default_rng(0)
-    actions = [rng.uniform(-2, 2, size=(venv.n_slots, 2)) for _ in range(args.steps)]
-    t0 = time.perf_counter()
-    n_dec = 0
-    for a in actions:
-        obs, r, te, tr, info = venv.step(a)
-        n_dec += int(obs["agent_mask"].sum())
-    total = time.perf_counter() - t0
-    rate = n_dec / total
-    print(f"{args.envs} envs x {args.robots} robots, terrain {args.terrain}, local map {args.local_map}: "
-          f"{rate:,.0f} agent-decisions/s ({args.envs * args.steps / total:,.0f} env-decisions/s, "
-          f"{total / args.steps * 1e3:.2f} ms per batch step incl. auto-resets)")
+    actions = [rng.uniform(-2, 2, size=(args.envs * args.robots, 2)) for _ in range(args.steps)]
+    rates = {"batched": [], "per-env": []}
+    for _ in range(args.rounds):                 # alternate the two paths so both see the same load
+        for mode in rates:
+            venv = make_batch(mode == "batched")
+            t0, n_dec = time.perf_counter(), 0
+            for a in actions:
+                obs, r, te, tr, info = venv.step(a)
+                n_dec += int(obs["agent_mask"].sum())
+            rates[mode].append((n_dec / (time.perf_counter() - t0), (time.perf_counter() - t0) / args.steps))
+    for mode, xs in rates.items():
+        med = sorted(xs)[len(xs) // 2]
+        print(f"{args.envs} envs x {args.robots} robots, terrain {args.terrain}, local map {args.local_map}, "
+              f"{mode:8s} VecEnv path: {med[0]:,.0f} agent-decisions/s median of {len(xs)} rounds "
+              f"({med[1] * 1e3:.2f} ms per batch step incl. auto-resets; rounds: "
+              + ", ".join(f"{x[0]:,.0f}" for x in xs) + ")")
+    rate = sorted(x[0] for x in rates["batched"])[len(rates["batched"]) // 2]
+    ratio = rate / sorted(x[0] for x in rates["per-env"])[len(rates["per-env"]) // 2]
+    print(f"batched / per-env speed: {ratio:.2f}x (same run, same actions; the outputs are bit-identical, "
+          f"tests/test_sim_navigation.py::test_vec_batched_step_equals_per_env_step)")
+    total = sorted(x[1] for x in rates["batched"])[len(rates["batched"]) // 2] * args.steps
 
     # per-part costs on one env of the batch (mid-episode state)
     env = venv.envs[0]
@@ -119,8 +135,19 @@ def main(argv=None):
         env.step(a)
     parts["env.step total (single env)"] = timed(one_step, n)
     parts["env.reset (rebuild world + terrain)"] = timed(env.reset, 30)
-    per_slot_batch = total / args.steps / args.envs
-    parts["VecEnv.step per env (incl. batching)"] = per_slot_batch
+    from sim.navigation import observe_batch, step_batch
+    envs = venv.envs
+
+    def batch_physics():
+        for e in envs:
+            if e.done:
+                e.reset()
+        step_batch(envs, [a_[:e.n_agents] for a_, e in zip([actions[0][k * args.robots:(k + 1) * args.robots]
+                                                             for k in range(len(envs))], envs)])
+    parts["step_batch per env (physics + rewards)"] = timed(batch_physics, 50) / len(envs)
+    parts["observe_batch per env"] = timed(lambda: observe_batch(envs, venv.max_agents, venv.max_agents - 1,
+                                                                 args.goals), 50) / len(envs)
+    parts["VecEnv.step per env (batched path)"] = total / args.steps / args.envs
     for k, v in parts.items():
         print(f"  {k:45s} {v * 1e6:9.1f} us")
     goal = 10_000

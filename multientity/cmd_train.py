@@ -85,7 +85,8 @@ def run(args) -> int:
         raise ValueError("--envs and --steps-per-env must be >= 1")
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
     env_options = env_options_from_args(args)
-    venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, **env_options)
+    # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
+    venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)
     cfg_kw = {"num_steps_per_env": args.steps_per_env}
     if args.entropy_coef is not None:
         cfg_kw["entropy_coef"] = args.entropy_coef
