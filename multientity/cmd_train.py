@@ -53,6 +53,9 @@ def add_arguments(parser):
     parser.add_argument("--shaping-metric", choices=("euclidean", "geodesic"), default=None,
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
                              "(default: the env's, euclidean)")
+    parser.add_argument("--shaping-target", choices=("goals", "nearest", "matching"), default=None,
+                        help="navigation progress shaping towards: each goal's nearest robot, each robot's "
+                             "nearest goal, or the greedy robot-goal matching (default: the env's, goals)")
     parser.add_argument("--entropy-coef", type=float, default=None)
     parser.add_argument("--learning-rate", type=float, default=None)
     parser.add_argument("--schedule", choices=("adaptive", "fixed"), default=None,
@@ -70,6 +73,8 @@ def env_options_from_args(args) -> dict:
         opts.update(n_goals=parse_range(args.goals), terrain=args.terrain)
         if getattr(args, "shaping_metric", None):
             opts["shaping_metric"] = args.shaping_metric
+        if getattr(args, "shaping_target", None):
+            opts["shaping_target"] = args.shaping_target
     return opts
 
 

@@ -56,6 +56,15 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
   grid computed at reset). The straight-line form rewards driving into a
   wall that stands between a robot and its goal; the geodesic form rewards
   heading for the door instead. Both read the map, which the policy does not.
+  ``shaping_target`` says what the progress is towards: ``"goals"`` (the
+  default, the potential above: each open goal's nearest robot), ``"nearest"``
+  (the mean over robots of the progress towards the robot's nearest goal
+  open before the decision) or ``"matching"`` (towards the goal the greedy
+  robot-goal matching of :func:`greedy_matching` gives the robot). With
+  ``"goals"``, a robot that is nearest to several goals in different
+  directions gains nothing by heading for any one of them (the sum of its
+  distances is smallest between them); the per-robot targets have no such
+  stationary point.
 - ``shaping_goal`` [1]: +1 per goal newly reached.
 """
 
@@ -113,25 +122,55 @@ def ordered_sum(x):
     return out
 
 
+def greedy_matching(dist, robot_live, goal_open):
+    """Goal index per robot from the greedy matching of robots to open goals: (E, R) int, -1 none.
+
+    dist (E, R, G) m; repeatedly pair the closest unpaired (robot, open goal);
+    robots left over when goals run out take their nearest open goal (the
+    assignment of the scripted baseline, ``sim/baseline.py``).
+    """
+    E, R, G = dist.shape
+    out = np.full((E, R), -1, dtype=np.intp)
+    for e in range(E):
+        D = np.where(robot_live[e][:, None] & goal_open[e][None, :], dist[e], np.inf)
+        if not np.isfinite(D).any():
+            continue
+        Dm = D.copy()
+        for _ in range(min(int(robot_live[e].sum()), int(goal_open[e].sum()))):
+            r, g = np.unravel_index(np.argmin(Dm), Dm.shape)
+            out[e, r] = g
+            Dm[r, :], Dm[:, g] = np.inf, np.inf
+        for r in np.flatnonzero((out[e] < 0) & robot_live[e]):
+            out[e, r] = int(np.argmin(D[r]))
+    return out
+
+
+SHAPING_TARGETS = ("goals", "nearest", "matching")
+
+
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
-                       path_lengths=None):
+                       robot_goal_dist=None, shaping_target="goals"):
     """Team reward terms of one decision for E envs at once, padded: each term (E,).
 
     robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
     robot_live (E, R) bool marking real robots; goals (E, G, 2) m with
     goal_live (E, G); reached_before/reached_now (E, G) bool; collided (E, R)
-    bool; success (E,) bool; path_lengths None or ``(before (E, G), now (E,
-    G))``. Padded robots and goals may hold anything. See :func:`reward_terms`.
+    bool; success (E,) bool; robot_goal_dist None (straight-line distances)
+    or ``(before (E, R, G), now (E, R, G))`` robot-to-goal distances (m), e.g.
+    geodesic. Padded robots and goals may hold anything. See
+    :func:`reward_terms` for the terms and ``shaping_target``.
     """
     sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
     n_robots = robot_live.sum(1)                                       # (E,)
 
-    def nearest(p):        # (E, G) distance from each goal to its nearest live robot centre
+    def euclid(p):         # (E, R, G) distance from each robot centre to each goal
         d = goals[:, None, :, :] - p[:, :, None, :]
-        dist = np.sqrt((d * d).sum(-1))                               # (E, R, G)
-        return np.where(robot_live[:, :, None], dist, np.inf).min(1)
-    dist = nearest(robot_pos)
+        return np.sqrt((d * d).sum(-1))
+
+    def nearest(D):        # (E, G) distance from each goal to its nearest live robot
+        return np.where(robot_live[:, :, None], D, np.inf).min(1)
+    dist = nearest(euclid(robot_pos))
     R = robot_pos.shape[1]
     d = robot_pos[:, :, None, :] - robot_pos[:, None, :, :]
     dd = (d * d).sum(-1)                                               # (E, R, R)
@@ -148,26 +187,40 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     if shaping:
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when shaping=True")
-        far0, far1 = (nearest(robot_pos_before), dist) if path_lengths is None else path_lengths
+        if shaping_target not in SHAPING_TARGETS:
+            raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
+        D0, D1 = (euclid(robot_pos_before), euclid(robot_pos)) if robot_goal_dist is None else robot_goal_dist
         open_before = goal_live & ~reached_before
-        phi0 = -ordered_sum(np.where(open_before, far0, 0.0))
-        phi1 = -ordered_sum(np.where(open_now, far1, 0.0))
-        t["shaping_progress"] = sc["shaping_progress"] * (phi1 - phi0)
+        if shaping_target == "goals":       # Phi = -sum over open goals of the nearest robot's distance
+            phi0 = -ordered_sum(np.where(open_before, nearest(D0), 0.0))
+            phi1 = -ordered_sum(np.where(open_now, nearest(D1), 0.0))
+            progress = phi1 - phi0
+        else:                               # per robot, towards one goal open before the decision
+            if shaping_target == "nearest":
+                target = np.where(open_before[:, None, :], D0, np.inf).argmin(2)          # (E, R)
+            else:
+                target = greedy_matching(D0, robot_live, open_before)
+            target = np.maximum(target, 0)
+            d0 = np.take_along_axis(D0, target[..., None], 2)[..., 0]
+            d1 = np.take_along_axis(D1, target[..., None], 2)[..., 0]
+            progress = ordered_sum(np.where(robot_live, d0 - d1, 0.0)) / n_robots
+        t["shaping_progress"] = sc["shaping_progress"] * progress
         t["shaping_goal"] = sc["shaping_goal"] * np.count_nonzero(reached_now & ~reached_before & goal_live,
                                                                   axis=1).astype(np.float64)
     return t
 
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
-                 scales=None, shaping=True, robot_pos_before=None, path_lengths=None):
+                 scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals"):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
     goals (G, 2) m, reached_before/reached_now (G,) bool, collided (R,) bool,
     success bool, robot_pos_before (R, 2) m (needed for the progress shaping).
-    ``path_lengths``: None for Euclidean progress shaping, or a pair
-    ``(before (G,), now (G,))`` of each goal's shortest-path length (m) to its
-    nearest robot -- the geodesic field of ``shaping_metric="geodesic"``.
+    ``robot_goal_dist``: None for straight-line progress shaping, or a pair
+    ``(before (R, G), now (R, G))`` of robot-to-goal path lengths (m) -- the
+    geodesic field of ``shaping_metric="geodesic"``. ``shaping_target``: what
+    ``shaping_progress`` measures progress towards (module docstring).
     Returns a dict term -> float; the reward is the sum of its values. (One
     env of :func:`reward_terms_batch`.)
     """
@@ -177,7 +230,8 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     t = reward_terms_batch(one(robot_pos), one(robot_vel), np.ones((1, R), bool), one(goals),
                            np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
                            np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
-                           None if path_lengths is None else tuple(one(x) for x in path_lengths))
+                           None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
+                           shaping_target)
     return {k: float(v[0]) for k, v in t.items()}
 
 
@@ -272,7 +326,9 @@ class NavigationEnv:
     ``history_steps``/``history_stride`` for neighbour history, ``comm_radius``
     (m, None = all), ``time_limit_s``, ``shaping`` bool, ``reward_scales`` dict,
     ``record`` (keep snapshots for :meth:`render`), ``curriculum_level`` start,
-    ``shaping_metric`` ``"euclidean"`` or ``"geodesic"`` (progress shaping distance).
+    ``shaping_metric`` ``"euclidean"`` or ``"geodesic"`` (progress shaping distance),
+    ``shaping_target`` ``"goals"``, ``"nearest"`` or ``"matching"`` (what it measures
+    progress towards; module docstring).
     """
 
     task = "navigation"
@@ -282,7 +338,7 @@ class NavigationEnv:
     def __init__(self, n_robots=(1, 4), n_goals=(1, 4), terrain="open", seed=None, difficulty=0.5,
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
-                 curriculum_level=0, shaping_metric="euclidean"):
+                 curriculum_level=0, shaping_metric="euclidean", shaping_target="goals"):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -299,6 +355,8 @@ class NavigationEnv:
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
         if unknown:
             raise ValueError(f"reward_scales: unknown terms {sorted(unknown)}; known: {list(DEFAULT_SCALES)}")
+        if shaping_target not in SHAPING_TARGETS:
+            raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
         if shaping_metric not in SHAPING_METRICS:
             raise ValueError(f"shaping_metric must be one of {SHAPING_METRICS}, got {shaping_metric!r}")
         if not 0 <= int(curriculum_level) < len(CURRICULUM):
@@ -308,7 +366,7 @@ class NavigationEnv:
         self.H, self.stride = int(history_steps), int(history_stride)
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
-        self.shaping_metric = shaping_metric
+        self.shaping_metric, self.shaping_target = shaping_metric, shaping_target
         self._field = None                       # GeodesicField of the episode (geodesic shaping only)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.record, self.level = bool(record), int(curriculum_level)
@@ -361,7 +419,7 @@ class NavigationEnv:
         R, G = len(spec["robot_pos"]), len(spec["goals"])
         self._field = (GeodesicField(w, spec["goals"]) if self.shaping and self.shaping_metric == "geodesic"
                        else None)
-        self._path_len = None if self._field is None else self._field.distance(w.robot_pos).min(0)  # (G,)
+        self._path_d = None if self._field is None else self._field.distance(w.robot_pos)      # (R, G) m
         self.current_terrain, self.goals = terrain, spec["goals"].astype(np.float64)
         self.episode_level = self.level if self.terrain == "curriculum" else float("nan")
         self.n_agents, self.n_goals = R, G
@@ -619,17 +677,17 @@ def step_batch(envs, actions):
     touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
     reached = (reached0 | touched.any(1)) & goal_live
     success = (reached | ~goal_live).all(1)
-    path_lengths = None
-    if e0._field is not None:                 # each goal's path length to its nearest robot, before / now
-        before, now = np.zeros((E, G)), np.zeros((E, G))
+    robot_goal_dist = None
+    if e0._field is not None:                 # robot-to-goal path lengths, before / now
+        before, now = np.zeros((E, R, G)), np.zeros((E, R, G))
         for e, env in enumerate(envs):
-            Ge = env.n_goals
-            before[e, :Ge] = env._path_len
-            env._path_len = env._field.distance(env.world.robot_pos).min(0)
-            now[e, :Ge] = env._path_len
-        path_lengths = (before, now)
+            A, Ge = env.n_agents, env.n_goals
+            before[e, :A, :Ge] = env._path_d
+            env._path_d = env._field.distance(env.world.robot_pos)
+            now[e, :A, :Ge] = env._path_d
+        robot_goal_dist = (before, now)
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
-                               e0.dt, e0.scales, e0.shaping, pos0, path_lengths)
+                               e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target)
     reward = sum(terms.values())
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):

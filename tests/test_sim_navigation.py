@@ -188,6 +188,50 @@ def test_reward_terms_on_constructed_situations():
     assert t3["neighbor"] == 0.0 and t3["distance"] == 0.0                    # one robot: no neighbours
 
 
+def test_progress_shaping_targets_on_a_constructed_situation():
+    """One robot between two goals 10 m east and west: under 'goals' the potential has a
+    stationary point there (moving east 1 m: -1 + 1 = 0); 'nearest' and 'matching' pay the
+    progress towards one goal."""
+    goals = np.array([[10.0, 0.0], [-10.0, 0.0]])
+    before, after = np.array([[0.2, 0.0]]), np.array([[1.2, 0.0]])
+    kw = dict(robot_vel=np.zeros((1, 2)), goals=goals, reached_before=np.zeros(2, bool),
+              reached_now=np.zeros(2, bool), collided=np.zeros(1, bool), success=False,
+              robot_pos_before=before)
+    assert reward_terms(after, shaping_target="goals", **kw)["shaping_progress"] == pytest.approx(0.0)
+    for target in ("nearest", "matching"):
+        assert reward_terms(after, shaping_target=target, **kw)["shaping_progress"] == pytest.approx(1.0)
+    # two robots, two goals: robot 0 is nearest to both goals, robot 1 a little farther from goal 1.
+    # 'nearest' sends both to goal 0; 'matching' pairs robot 0-goal 0, then robot 1-goal 1.
+    goals = np.array([[5.0, 0.0], [0.0, 6.0]])
+    before = np.array([[0.0, 0.0], [0.0, -1.0]])
+    after = before + np.array([[1.0, 0.0], [0.0, 1.0]])          # robot 0 east, robot 1 north
+    kw.update(goals=goals, robot_pos_before=before, robot_vel=np.zeros((2, 2)), collided=np.zeros(2, bool))
+    d = lambda p, g: float(np.hypot(*(goals[g] - p)))          # noqa: E731
+    near = ((d(before[0], 0) - d(after[0], 0)) + (d(before[1], 0) - d(after[1], 0))) / 2
+    match = ((d(before[0], 0) - d(after[0], 0)) + (d(before[1], 1) - d(after[1], 1))) / 2
+    assert reward_terms(after, shaping_target="nearest", **kw)["shaping_progress"] == pytest.approx(near)
+    assert reward_terms(after, shaping_target="matching", **kw)["shaping_progress"] == pytest.approx(match)
+    # a goal reached in the decision still counts as the target it was before
+    kw.update(reached_now=np.array([True, False]))
+    assert reward_terms(after, shaping_target="matching", **kw)["shaping_progress"] == pytest.approx(match)
+    with pytest.raises(ValueError, match="shaping_target"):
+        reward_terms(after, shaping_target="nope", **kw)
+    with pytest.raises(ValueError, match="shaping_target"):
+        nav(shaping_target="nope")
+
+
+def test_greedy_matching_pairs_closest_first_and_leftover_robots_take_their_nearest():
+    from sim.navigation import greedy_matching
+    dist = np.array([[[1.0, 2.0], [1.5, 9.0], [0.5, 0.7]]])                # 3 robots, 2 goals
+    live, open_ = np.ones((1, 3), bool), np.ones((1, 2), bool)
+    # closest pair robot 2-goal 0 (0.5), then robot 0-goal 1 (2.0); robot 1 left over -> its nearest, goal 0
+    np.testing.assert_array_equal(greedy_matching(dist, live, open_), [[1, 0, 0]])
+    open_[0, 0] = False                                                     # only goal 1 open
+    np.testing.assert_array_equal(greedy_matching(dist, live, open_), [[1, 1, 1]])
+    live[0, 2] = False                                                      # a padded robot gets -1
+    assert greedy_matching(dist, live, open_)[0, 2] == -1
+
+
 def test_collision_term_in_the_env():
     env = nav(n_robots=1, n_goals=1)
     env.reset_to([[0.0, 0.0]], [0.0], [[-20.0, 0.0]], walls=[(0.41, -3, 1.0, 3)])
