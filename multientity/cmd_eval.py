@@ -4,43 +4,83 @@ success rate (Wilson 95 % interval) and completion time.
 
     multientity eval checkpoints/navigation_gee.npz --terrain cross_corridor --episodes 200
     multientity eval greedy --terrain cross_corridor --episodes 200
+    multientity eval runs/navigation_gee/snap_*.npz --episodes 100 --csv curve.csv   # several, one row each
 
 Episode k is ``reset(seed=seed + k)``: agents evaluated with the same seed
 face the same episodes. Writes ``eval.json`` (summary + every episode) into
-the folder it names at the end.
+the folder it names at the end. With several agents, each gets its own
+``eval.json`` (in ``--out``/<agent name>) and ``--csv`` collects one row per
+agent: the checkpoint's training iteration, training wall time and
+agent-steps (from its spec) beside its success, interval, completion time
+and goals reached.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import pathlib
+import tempfile
 
 HELP = "evaluate a policy checkpoint or the greedy baseline on seeded navigation episodes"
 
 
 def add_arguments(parser):
     from multientity.evaluation import add_episode_arguments
-    parser.add_argument("agent", help="policy checkpoint (.npz), 'greedy' or 'greedy-grid'")
+    parser.add_argument("agent", nargs="+", help="policy checkpoint(s) (.npz), 'greedy' or 'greedy-grid'")
     add_episode_arguments(parser, terrain="cross_corridor", episodes=200, seed=1000,
                           out_help="output folder (default runs/eval_<agent>_<terrain>)")
+    parser.add_argument("--csv", default=None, help="also write one summary row per agent to this CSV file")
+
+
+CSV_FIELDS = ["agent", "iteration", "training_min", "agent_steps", "episodes", "success_rate", "ci95_low",
+              "ci95_high", "completion_time_mean_s", "goals_reached_fraction"]
 
 
 def run(args) -> int:
     from multientity.evaluation import episode_env_kwargs, format_summary, make_agent, run_episodes, summarize
 
     env_kwargs = episode_env_kwargs(args, record=args.gif)
-    env, agent, label = make_agent(args.agent, env_kwargs)
-    out = pathlib.Path(args.out or f"runs/eval_{pathlib.Path(args.agent).stem}_{args.terrain}")
-    out.mkdir(parents=True, exist_ok=True)
-    results = run_episodes(env, agent, args.episodes, args.seed, progress=label,
-                           gif_path=out / "episode0.gif" if args.gif else None)
-    summary = summarize(results)
-    print(format_summary(label, summary))
-    record = {"agent": args.agent, "label": label, "env": env_kwargs, "seed": args.seed,
-              "summary": summary, "episodes": results}
-    tmp = out / "eval.json.tmp"
-    tmp.write_text(json.dumps(record, indent=1))
-    os.replace(tmp, out / "eval.json")
-    print(f"outputs in {out}/")
+    several = len(args.agent) > 1
+    rows = []
+    for name in args.agent:
+        env, agent, label = make_agent(name, env_kwargs)
+        stem = pathlib.Path(name).stem
+        if several:
+            out = pathlib.Path(args.out or f"runs/eval_{args.terrain}") / stem
+        else:
+            out = pathlib.Path(args.out or f"runs/eval_{stem}_{args.terrain}")
+        out.mkdir(parents=True, exist_ok=True)
+        results = run_episodes(env, agent, args.episodes, args.seed, progress=label,
+                               gif_path=out / "episode0.gif" if args.gif else None)
+        summary = summarize(results)
+        print(format_summary(label, summary))
+        record = {"agent": name, "label": label, "env": env_kwargs, "seed": args.seed,
+                  "summary": summary, "episodes": results}
+        tmp = out / "eval.json.tmp"
+        tmp.write_text(json.dumps(record, indent=1))
+        os.replace(tmp, out / "eval.json")
+        print(f"outputs in {out}/")
+        spec = getattr(agent, "spec", {}) or {}
+        rows.append({"agent": name, "iteration": spec.get("iteration", ""),
+                     "training_min": round(spec["elapsed_s"] / 60, 2) if "elapsed_s" in spec else "",
+                     "agent_steps": spec.get("agent_steps", ""), "episodes": summary["episodes"],
+                     "success_rate": summary["success_rate"], "ci95_low": summary["success_ci95"][0],
+                     "ci95_high": summary["success_ci95"][1],
+                     "completion_time_mean_s": summary["completion_time_mean_s"]
+                     if summary["completion_time_mean_s"] is not None else "",
+                     "goals_reached_fraction": summary["goals_reached_fraction"]})
+    if args.csv:
+        path = pathlib.Path(args.csv)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_", suffix=".csv")
+        with os.fdopen(fd, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+        from gee.checkpoint import default_file_mode
+        os.chmod(tmp, default_file_mode())
+        os.replace(tmp, path)
+        print(f"summary rows in {path}")
     return 0

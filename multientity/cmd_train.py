@@ -1,9 +1,10 @@
 """``multientity train TASK``: train a shared Beta-PPO policy with the GEE (or
 the concatenation ablation) on a batch of simulated environments.
 
-    # the shipped policies (checkpoints/, settings in reports/*/<encoder>_run.json):
-    multientity train navigation --encoder gee --terrain curriculum --iterations 2000 --minutes 58 --seed 0 --out runs/navigation_gee
-    multientity train navigation --encoder concat --terrain curriculum --iterations 2000 --minutes 58 --seed 0 --out runs/navigation_concat
+    # the shipped policies (checkpoints/, settings in reports/*/<encoder>_run.json; the two
+    # navigation runs were made side by side, one per core):
+    multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 3600 --minutes 60 --seed 0 --out runs/navigation_gee
+    multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 3600 --minutes 60 --seed 0 --out runs/navigation_concat
     multientity train centroid --encoder gee --iterations 450 --seed 0 --out runs/centroid_gee450
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
 

@@ -1,9 +1,12 @@
 """The console command: help lists what exists; gradcheck passes."""
 
+import pathlib
 import subprocess
 import sys
 
 from multientity import cli
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def test_help_lists_available_subcommands(capsys):
@@ -38,3 +41,26 @@ def test_demo_refuses_a_bad_checkpoint(tmp_path):
     import pytest
     with pytest.raises(ValueError, match="truncated or corrupted"):
         cli.main(["demo", "--checkpoint", str(bad), "--no-gif", "--out", str(tmp_path)])
+
+
+def test_eval_several_checkpoints_writes_one_csv_row_each(tmp_path, capsys):
+    import csv
+    ckpt = str(ROOT / "checkpoints" / "navigation_gee.npz")
+    table = tmp_path / "rows.csv"
+    assert cli.main(["eval", ckpt, "greedy", "--terrain", "open", "--robots", "1", "--goals", "1",
+                     "--episodes", "2", "--out", str(tmp_path / "ev"), "--csv", str(table)]) == 0
+    rows = list(csv.DictReader(table.open()))
+    assert [r["agent"] for r in rows] == [ckpt, "greedy"]
+    assert int(rows[0]["iteration"]) > 0 and float(rows[0]["training_min"]) > 0   # from the checkpoint spec
+    assert rows[1]["iteration"] == ""                                            # the baseline has none
+    for r in rows:
+        assert r["episodes"] == "2" and 0.0 <= float(r["success_rate"]) <= 1.0
+        assert float(r["ci95_low"]) <= float(r["success_rate"]) <= float(r["ci95_high"])
+    assert (tmp_path / "ev" / "navigation_gee" / "eval.json").is_file()
+    assert (tmp_path / "ev" / "greedy" / "eval.json").is_file()
+
+
+def test_eval_refuses_a_checkpoint_of_another_task(tmp_path):
+    import pytest
+    with pytest.raises(ValueError, match="a policy for task 'centroid', not navigation"):
+        cli.main(["eval", str(ROOT / "checkpoints" / "centroid_gee.npz"), "--episodes", "1", "--out", str(tmp_path)])
