@@ -10,9 +10,9 @@ Episode k is ``reset(seed=seed + k)``: agents evaluated with the same seed
 face the same episodes. Writes ``eval.json`` (summary + every episode) into
 the folder it names at the end. With several agents, each gets its own
 ``eval.json`` (in ``--out``/<agent name>) and ``--csv`` collects one row per
-agent: the checkpoint's training iteration, training wall time and
-agent-steps (from its spec) beside its success, interval, completion time
-and goals reached.
+agent: the checkpoint's training iteration, training wall time,
+agent-steps and environment options (from its spec) beside its success,
+interval, completion time and goals reached.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def add_arguments(parser):
 
 
 CSV_FIELDS = ["agent", "iteration", "training_min", "agent_steps", "episodes", "success_rate", "ci95_low",
-              "ci95_high", "completion_time_mean_s", "goals_reached_fraction"]
+              "ci95_high", "completion_time_mean_s", "goals_reached_fraction", "train_env_options"]
 
 
 def run(args) -> int:
@@ -70,7 +70,9 @@ def run(args) -> int:
                      "ci95_high": summary["success_ci95"][1],
                      "completion_time_mean_s": summary["completion_time_mean_s"]
                      if summary["completion_time_mean_s"] is not None else "",
-                     "goals_reached_fraction": summary["goals_reached_fraction"]})
+                     "goals_reached_fraction": summary["goals_reached_fraction"],
+                     "train_env_options": json.dumps(spec.get("extra", {}).get("env_options", ""),
+                                                     sort_keys=True)})
     if args.csv:
         path = pathlib.Path(args.csv)
         path.parent.mkdir(parents=True, exist_ok=True)

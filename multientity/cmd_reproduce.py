@@ -79,6 +79,23 @@ def _training_row(path: pathlib.Path):
             "first_90_train_min": float(first90["time_s"]) / 60 if first90 else None}
 
 
+def _eval_rows(path: pathlib.Path):
+    """Rows of a ``multientity eval ... --csv`` file, or None when absent."""
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _shaping(agent_path: str = None, opts: dict = None) -> str:
+    """The progress-shaping options a navigation checkpoint (or its env options) was trained with, as text."""
+    if opts is None:
+        from rl import load_policy
+        opts = load_policy(agent_path).spec.get("extra", {}).get("env_options", {})
+    return (f"shaping_metric={opts.get('shaping_metric', 'euclidean')}, "
+            f"shaping_target={opts.get('shaping_target', 'goals')}")
+
+
 def run(args) -> int:
     from multientity.evaluation import make_agent, run_episodes, summarize
 
@@ -180,7 +197,38 @@ def run(args) -> int:
         L.append(f"| {name} | {tr['iterations']} | {tr['time_min']:.1f} | {tr['agent_steps']:,} | "
                  f"{tr['agent_steps_per_s']:.0f} | {100 * tr['final_train_success']:.1f} % | {first} |")
     L += ["", "Training commands and settings: `reports/navigation/<encoder>_run.json`; learning curves: "
-          "`reports/navigation/<encoder>_learning_curves.png`.", "",
+          "`reports/navigation/<encoder>_learning_curves.png`. Reward shaping of the shipped policies: "
+          f"GEE {_shaping(args.gee)}; concatenation {_shaping(args.concat)} (`sim/navigation.py`)."]
+    curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_test_curve.csv") for name in ("gee", "concat")}
+    if any(curve_rows.values()):
+        L += ["", "### Cross-corridor success during training", "",
+              "Checkpoints copied from the runs every 5 minutes, each evaluated on the cross-corridor test "
+              "(`multientity eval <checkpoints> --terrain cross_corridor --episodes N --csv "
+              "reports/navigation/<encoder>_test_curve.csv`; the runs are deterministic, so the checkpoint at "
+              "iteration k is what `multientity train ... --iterations k` gives).", "",
+              "| policy | iteration | training time (min) | agent-steps | episodes | success (95 % CI) | "
+              "completion time (s) | goals reached |", "|---|---|---|---|---|---|---|---|"]
+        for name, rows in curve_rows.items():
+            for r in rows or []:
+                ct = "%.1f" % float(r["completion_time_mean_s"]) if r["completion_time_mean_s"] else "n/a"
+                L.append(f"| {name} | {r['iteration']} | {float(r['training_min']):.1f} | "
+                         f"{int(float(r['agent_steps'])):,} | {r['episodes']} | "
+                         f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
+                         f"{100 * float(r['ci95_high']):.1f}] | {ct} | "
+                         f"{100 * float(r['goals_reached_fraction']):.1f} % |")
+    ablation = _eval_rows(pathlib.Path(args.logs) / "shaping_ablation.csv")
+    if ablation:
+        L += ["", "### Which progress shaping (GEE, equal iterations)", "",
+              "The commands are in `reports/navigation/shaping_ablation.md`; each row is one of their "
+              "checkpoints on the cross-corridor test.", "",
+              "| shaping | iteration | training time (min) | episodes | success (95 % CI) | goals reached |",
+              "|---|---|---|---|---|---|"]
+        for r in ablation:
+            L.append(f"| {_shaping(opts=json.loads(r['train_env_options']))} | "
+                     f"{r['iteration']} | {float(r['training_min']):.1f} | {r['episodes']} | "
+                     f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
+                     f"{100 * float(r['ci95_high']):.1f}] | {100 * float(r['goals_reached_fraction']):.1f} % |")
+    L += ["",
           f"_Report generated in {time.perf_counter() - t_start:.0f} s._", ""]
     tmp = out / "navigation.md.tmp"
     tmp.write_text("\n".join(L))

@@ -57,8 +57,10 @@ CAT_CKPT = ROOT / "checkpoints" / "navigation_concat.npz"
 # CSV log, learning curves and checkpoints. The shipped policies came from
 #
 # ```
-# multientity train navigation --encoder gee    --terrain curriculum --iterations 2000 --minutes 58 --seed 0
-# multientity train navigation --encoder concat --terrain curriculum --iterations 2000 --minutes 58 --seed 0
+# multientity train navigation --encoder gee    --terrain curriculum --shaping-metric geodesic \
+#     --shaping-target matching --iterations 3600 --minutes 60 --seed 0
+# multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic \
+#     --shaping-target matching --iterations 3600 --minutes 60 --seed 0
 # ```
 #
 # Here: open terrain, a budget of seconds (minutes outside CI).
@@ -71,6 +73,33 @@ summary = train(venv, OUT_DIR / "live", iterations=3 if CI else 150,
                 seed=0, verbose=not CI, plot=True)
 print("agent-steps:", summary["agent_steps"], " last row:",
       {k: round(float(v), 3) for k, v in summary["last"].items() if k in ("success_rate", "return_mean")})
+
+# %% [markdown]
+# ### Why the shipped policies shape progress towards a matched goal
+#
+# The paper's distance reward, $\exp(-d^2)$, is zero 15–30 m from a goal, so
+# this project adds a progress term (`sim/navigation.py`, module docstring).
+# Its first form was the potential $\Phi = -\sum_g \min_r d(r, g)$: every
+# open goal pulls on its nearest robot. A robot that is nearest to two goals
+# on opposite sides then earns nothing for heading to either one — the sum
+# of its two distances stays the same — so the policy learns to hover
+# between goals. Rewarding each robot's progress towards the goal a greedy
+# robot–goal matching gives it (`shaping_target="matching"`) has no such
+# point, and measuring it along shortest paths around the walls
+# (`shaping_metric="geodesic"`) points through doors instead of into walls.
+# Neither is observed by the policy. The numbers for each choice are in
+# `reports/navigation.md`.
+
+# %%
+from sim.navigation import reward_terms
+
+goals = np.array([[10.0, 0.0], [-10.0, 0.0]])              # one robot, halfway between two goals
+step = dict(robot_pos=np.array([[1.2, 0.0]]), robot_pos_before=np.array([[0.2, 0.0]]),  # 1 m east
+            robot_vel=np.zeros((1, 2)), goals=goals, reached_before=np.zeros(2, bool),
+            reached_now=np.zeros(2, bool), collided=np.zeros(1, bool), success=False)
+for target in ("goals", "nearest", "matching"):
+    print(f"shaping_target={target:8s}: progress reward for 1 m towards a goal =",
+          round(reward_terms(shaping_target=target, **step)["shaping_progress"], 6))
 
 # %% [markdown]
 # ## 2. The shipped policies and how they were trained
