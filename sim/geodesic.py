@@ -30,6 +30,8 @@ def free_grid(world, cell=CELL, inflate=INFLATE):
     nx, ny = world.raster.shape[0] // f, world.raster.shape[1] // f
     occ = world.raster[:nx * f, :ny * f].reshape(nx, f, ny, f).any(axis=(1, 3))
     r = int(np.ceil(inflate / cell))
+    if r == 0:                  # binary_dilation(iterations=0) would dilate until nothing changes
+        return ~occ
     return ~ndimage.binary_dilation(occ, iterations=r)
 
 
@@ -69,8 +71,15 @@ class GeodesicField:
     free) cell, ``inf`` where unreachable. :meth:`distance` interpolates it
     bilinearly between cell centres, after filling blocked cells with their
     nearest free cell's value plus the gap, so the value is finite and smooth
-    next to walls. Unreachable points fall back to ``1e3`` m plus the
-    Euclidean distance (so a reward built on it stays finite).
+    next to walls; corners a target cannot be reached from are left out of
+    the blend (weights renormalised). Points with no reachable corner fall
+    back to ``1e3`` m plus the Euclidean distance, so a reward built on it
+    stays finite -- but it jumps where a robot crosses into a target's
+    region, so the field must connect every passage a robot fits through
+    (``inflate``; the navigation shaping uses 0: a cell is blocked when a
+    wall lies within its own 0.5 m square, about the robot's 0.25 m
+    half-width from its centre, so the 1.4 m doors of the hardest rooms stay
+    open). Only a walled-in goal (``blocked_waypoints``) is unreachable.
     """
 
     def __init__(self, world, targets, cell=CELL, inflate=INFLATE):
@@ -86,6 +95,7 @@ class GeodesicField:
         gap, (ii, jj) = ndimage.distance_transform_edt(~self.free, return_indices=True)
         filled = self.dist[:, ii, jj] + self.cell * gap[None]
         self._filled = np.where(np.isfinite(filled), filled, np.nan)
+        self._any_unreachable = bool(np.isnan(self._filled).any())
 
     def cell_of(self, p):
         """Grid cell (i, j) containing point p (2,) m, clipped to the grid."""
@@ -104,8 +114,16 @@ class GeodesicField:
         fu, fv = (u - i0)[None], (v - j0)[None]
         i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
         F = self._filled
-        d = ((1 - fu) * (1 - fv) * F[:, i0, j0] + fu * (1 - fv) * F[:, i1, j0]
-             + (1 - fu) * fv * F[:, i0, j1] + fu * fv * F[:, i1, j1]).T            # (N, P)
+        corners = ((F[:, i0, j0], (1 - fu) * (1 - fv)), (F[:, i1, j0], fu * (1 - fv)),
+                   (F[:, i0, j1], (1 - fu) * fv), (F[:, i1, j1], fu * fv))
+        if not self._any_unreachable:
+            d = sum(w * f for f, w in corners)
+        else:                                     # blend the reachable corners only, weights renormalised
+            num = sum(np.where(np.isnan(f), 0.0, w * f) for f, w in corners)
+            den = sum(np.where(np.isnan(f), 0.0, w + 0.0 * f) for f, w in corners)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                d = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+        d = d.T                                                                  # (N, P)
         if np.isnan(d).any():                     # unreachable: large but finite, still decreasing with distance
             euclid = np.hypot(*(pts[:, None, :] - self.targets[None, :, :]).transpose(2, 0, 1))
             d = np.where(np.isnan(d), 1e3 + euclid, d)

@@ -53,9 +53,9 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
   ``d`` is the straight-line distance (``shaping_metric="euclidean"``, the
   default) or the shortest-path length around the walls
   (``shaping_metric="geodesic"``, :class:`sim.geodesic.GeodesicField`, 0.5 m
-  grid computed at reset). The straight-line form rewards driving into a
-  wall that stands between a robot and its goal; the geodesic form rewards
-  heading for the door instead. Both read the map, which the policy does not.
+  grid computed at reset, a cell blocked when a wall lies inside it). The
+  straight-line form rewards driving into a wall that stands between a
+  robot and its goal; the geodesic form rewards heading for the door instead. Both read the map, which the policy does not.
   ``shaping_target`` says what the progress is towards: ``"goals"`` (the
   default, the potential above: each open goal's nearest robot), ``"nearest"``
   (the mean over robots of the progress towards the robot's nearest goal
@@ -82,6 +82,7 @@ DEFAULT_SCALES = {"termination": 10.0, "distance": 5.0, "motion": 1.0, "neighbor
                   "collision": -2.0, "shaping_progress": 1.0, "shaping_goal": 1.0}
 FAITHFUL = ("termination", "distance", "motion", "neighbor", "collision")
 SHAPING_METRICS = ("euclidean", "geodesic")
+SHAPING_INFLATE = 0.0     # m, wall inflation of the geodesic shaping grid (sim/geodesic.py: keeps 1.4 m doors open)
 
 
 def _count_range(name, v, lo, hi):
@@ -417,8 +418,8 @@ class NavigationEnv:
             w.add_robot(p[0], p[1], th)
         self.world = w.finalize()
         R, G = len(spec["robot_pos"]), len(spec["goals"])
-        self._field = (GeodesicField(w, spec["goals"]) if self.shaping and self.shaping_metric == "geodesic"
-                       else None)
+        self._field = (GeodesicField(w, spec["goals"], inflate=SHAPING_INFLATE)
+                       if self.shaping and self.shaping_metric == "geodesic" else None)
         self._path_d = None if self._field is None else self._field.distance(w.robot_pos)      # (R, G) m
         self.current_terrain, self.goals = terrain, spec["goals"].astype(np.float64)
         self.episode_level = self.level if self.terrain == "curriculum" else float("nan")
