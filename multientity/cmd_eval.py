@@ -9,7 +9,7 @@ success rate (Wilson 95 % interval) and completion time.
 Episode k is ``reset(seed=seed + k)``: agents evaluated with the same seed
 face the same episodes. Writes ``eval.json`` (summary + every episode) into
 the folder it names at the end. With several agents, each gets its own
-``eval.json`` (in ``--out``/<agent name>) and ``--csv`` collects one row per
+``eval.json`` (in ``--out``/<k>_<agent name>) and ``--csv`` collects one row per
 agent: the checkpoint's training iteration, training wall time,
 agent-steps and environment options (from its spec) beside its success,
 interval, completion time and goals reached.
@@ -44,11 +44,11 @@ def run(args) -> int:
     env_kwargs = episode_env_kwargs(args, record=args.gif)
     several = len(args.agent) > 1
     rows = []
-    for name in args.agent:
+    for k, name in enumerate(args.agent):
         env, agent, label = make_agent(name, env_kwargs)
         stem = pathlib.Path(name).stem
-        if several:
-            out = pathlib.Path(args.out or f"runs/eval_{args.terrain}") / stem
+        if several:                # numbered: runs/a/checkpoint.npz and runs/b/checkpoint.npz both fit
+            out = pathlib.Path(args.out or f"runs/eval_{args.terrain}") / f"{k:02d}_{stem}"
         else:
             out = pathlib.Path(args.out or f"runs/eval_{stem}_{args.terrain}")
         out.mkdir(parents=True, exist_ok=True)
@@ -71,18 +71,22 @@ def run(args) -> int:
                      "completion_time_mean_s": summary["completion_time_mean_s"]
                      if summary["completion_time_mean_s"] is not None else "",
                      "goals_reached_fraction": summary["goals_reached_fraction"],
-                     "train_env_options": json.dumps(spec.get("extra", {}).get("env_options", ""),
+                     "train_env_options": json.dumps(spec.get("extra", {}).get("env_options", {}),
                                                      sort_keys=True)})
+        if args.csv:               # rewritten after every agent: a later failure keeps the rows so far
+            _write_rows(pathlib.Path(args.csv), rows)
     if args.csv:
-        path = pathlib.Path(args.csv)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_", suffix=".csv")
-        with os.fdopen(fd, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-            w.writeheader()
-            w.writerows(rows)
-        from gee.checkpoint import default_file_mode
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-        print(f"summary rows in {path}")
+        print(f"summary rows in {args.csv}")
     return 0
+
+
+def _write_rows(path, rows):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_", suffix=".csv")
+    with os.fdopen(fd, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    from gee.checkpoint import default_file_mode
+    os.chmod(tmp, default_file_mode())
+    os.replace(tmp, path)

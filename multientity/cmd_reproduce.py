@@ -79,6 +79,11 @@ def _training_row(path: pathlib.Path):
             "first_90_train_min": float(first90["time_s"]) / 60 if first90 else None}
 
 
+def _num(text: str, fmt: str) -> str:
+    """A CSV number formatted, or '—' for an empty cell (e.g. the baseline has no training time)."""
+    return fmt % float(text) if text not in ("", None) else "—"
+
+
 def _eval_rows(path: pathlib.Path):
     """Rows of a ``multientity eval ... --csv`` file, or None when absent."""
     if not path.is_file():
@@ -92,6 +97,8 @@ def _shaping(agent_path: str = None, opts: dict = None) -> str:
     if opts is None:
         from rl import load_policy
         opts = load_policy(agent_path).spec.get("extra", {}).get("env_options", {})
+    if not isinstance(opts, dict) or not opts:
+        return "—"
     return (f"shaping_metric={opts.get('shaping_metric', 'euclidean')}, "
             f"shaping_target={opts.get('shaping_target', 'goals')}")
 
@@ -211,8 +218,8 @@ def run(args) -> int:
         for name, rows in curve_rows.items():
             for r in rows or []:
                 ct = "%.1f" % float(r["completion_time_mean_s"]) if r["completion_time_mean_s"] else "n/a"
-                L.append(f"| {name} | {r['iteration']} | {float(r['training_min']):.1f} | "
-                         f"{int(float(r['agent_steps'])):,} | {r['episodes']} | "
+                L.append(f"| {name} | {r['iteration']} | {_num(r['training_min'], '%.1f')} | "
+                         f"{_num(r['agent_steps'], '%d')} | {r['episodes']} | "
                          f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
                          f"{100 * float(r['ci95_high']):.1f}] | {ct} | "
                          f"{100 * float(r['goals_reached_fraction']):.1f} % |")
@@ -225,7 +232,7 @@ def run(args) -> int:
               "|---|---|---|---|---|---|"]
         for r in ablation:
             L.append(f"| {_shaping(opts=json.loads(r['train_env_options']))} | "
-                     f"{r['iteration']} | {float(r['training_min']):.1f} | {r['episodes']} | "
+                     f"{r['iteration']} | {_num(r['training_min'], '%.1f')} | {r['episodes']} | "
                      f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
                      f"{100 * float(r['ci95_high']):.1f}] | {100 * float(r['goals_reached_fraction']):.1f} % |")
     L += ["",

@@ -51,6 +51,8 @@ CSV_FIELDS = ["iteration", "agent_steps", "env_steps", "time_s", "agent_steps_pe
               "goal_fraction_mean", "level_mean"]
 # goal_fraction_mean: mean over the window of goals_reached / n_goals (tasks whose episodes
 # report them, else empty); level_mean: mean curriculum level the episodes were played at.
+# (After resuming a checkpoint written before these columns existed, they average only the
+# episodes since the resume until the window refills.)
 
 
 # ----------------------------------------------------------------------------

@@ -115,7 +115,9 @@ def ordered_sum(x):
     Padded entries are 0.0, and adding 0.0 leaves a float unchanged, so a
     row's sum does not depend on how much padding follows it (numpy's
     pairwise ``sum`` regroups from 8 elements on). The batched and single-env
-    rewards agree bit for bit because both sum with this.
+    rewards agree bit for bit because both sum with this. (Below 8 elements
+    it equals ``np.sum``, so rewards with at most 7 robots or goals are
+    those of the code before the batched path.)
     """
     out = np.zeros(x.shape[:-1])
     for k in range(x.shape[-1]):
@@ -660,12 +662,16 @@ def step_batch(envs, actions):
     and changes nothing. Returns ``reward (E,)``, ``success (E,)`` bool,
     ``truncated (E,)`` bool and the reward terms ``{term: (E,)}``.
     """
+    e0 = envs[0]
+    same = (e0.dt, e0.scales, e0.shaping, e0.shaping_metric, e0.shaping_target)
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
+        if (env.dt, env.scales, env.shaping, env.shaping_metric, env.shaping_target) != same:
+            raise ValueError("step_batch: the envs must share dt, reward scales and shaping options")
         env.check_actions(a)
     begun = [env._begin_step(a) for env, a in zip(envs, actions)]
-    E, e0 = len(envs), envs[0]
+    E = len(envs)
     R, G = max(env.n_agents for env in envs), max(env.n_goals for env in envs)
     pos, vel, pos0 = np.zeros((E, R, 2)), np.zeros((E, R, 2)), np.zeros((E, R, 2))
     yaw, live, collided = np.zeros((E, R)), np.zeros((E, R), bool), np.zeros((E, R), bool)

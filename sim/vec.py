@@ -147,7 +147,11 @@ class VecEnv:
         return obs, rew, term, trunc, info
 
     def _step_batched(self, per_env):
-        """:meth:`step` for tasks with ``observe_batch``: the same outputs, bit for bit."""
+        """:meth:`step` for tasks with ``observe_batch``: the same outputs, bit for bit.
+
+        (``self._obs``, the per-env observations the other path pads with, is
+        left as it was: here it only marks that :meth:`reset` was called.)
+        """
         M, N = self.max_agents, self.n_slots
         rew, term, trunc = np.zeros(N), np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
         ended = []

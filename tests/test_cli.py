@@ -56,8 +56,9 @@ def test_eval_several_checkpoints_writes_one_csv_row_each(tmp_path, capsys):
     for r in rows:
         assert r["episodes"] == "2" and 0.0 <= float(r["success_rate"]) <= 1.0
         assert float(r["ci95_low"]) <= float(r["success_rate"]) <= float(r["ci95_high"])
-    assert (tmp_path / "ev" / "navigation_gee" / "eval.json").is_file()
-    assert (tmp_path / "ev" / "greedy" / "eval.json").is_file()
+    assert (tmp_path / "ev" / "00_navigation_gee" / "eval.json").is_file()
+    assert (tmp_path / "ev" / "01_greedy" / "eval.json").is_file()
+    assert rows[1]["train_env_options"] == "{}"
 
 
 def test_eval_refuses_a_checkpoint_of_another_task(tmp_path):

@@ -454,3 +454,59 @@ def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
                 assert ep_f[k] == ep_s[k] or (ep_f[k] != ep_f[k] and ep_s[k] != ep_s[k]), k   # NaN == NaN
         n_ended += len(out_f[4]["episodes"])
     assert n_ended >= 3                             # resets were exercised
+
+
+# ---- geodesic shaping field --------------------------------------------------------------------
+def _door_world(door_m):
+    from sim.world import World
+    w = World(bounds=(-10, -10, 10, 10))                       # a wall along x = 0 with one door
+    w.add_wall(-0.15, -10, 0.15, 3.0)
+    w.add_wall(-0.15, 3.0 + door_m, 0.15, 10)
+    w.add_robot(-3, 0, 0.0)
+    return w.finalize()
+
+
+def test_geodesic_field_goes_through_a_narrow_door_and_is_smooth():
+    from sim.geodesic import GeodesicField
+    from sim.navigation import SHAPING_INFLATE
+    f = GeodesicField(_door_world(1.4), [[3.0, 0.0]], inflate=SHAPING_INFLATE)   # the hardest rooms' door
+    d = f.distance(np.array([[-3.0, 0.0], [3.0, 0.0]]))[:, 0]
+    straight, via_door_edge = 6.0, 2 * math.hypot(3.0, 3.0)
+    assert via_door_edge - 0.5 < d[0] < via_door_edge + 1.0 and d[0] > straight   # around the wall
+    assert d[1] < 0.5                                                              # at the goal
+    xs = np.linspace(-6.0, -1.0, 200)                       # along a line on one side: no jumps
+    line = f.distance(np.stack([xs, np.zeros_like(xs)], -1))[:, 0]
+    assert np.all(np.abs(np.diff(line)) <= (xs[1] - xs[0]) * 1.5 + 1e-9)
+
+
+def test_geodesic_field_of_a_walled_in_goal_stays_finite():
+    from sim.geodesic import GeodesicField
+    from sim.world import World
+    w = World(bounds=(-10, -10, 10, 10))
+    for rect in [(-1.3, -1.3, 1.3, -1.0), (-1.3, 1.0, 1.3, 1.3), (-1.3, -1.3, -1.0, 1.3), (1.0, -1.3, 1.3, 1.3)]:
+        w.add_wall(*rect)
+    w.add_robot(-5, 0, 0.0)
+    f = GeodesicField(w.finalize(), [[0.0, 0.0]], inflate=0.0)
+    d = f.distance(np.array([[-5.0, 0.0], [-4.0, 0.0]]))[:, 0]
+    assert np.all(np.isfinite(d)) and np.all(d >= 1e3)
+    assert d[0] - d[1] == pytest.approx(1.0)               # the fallback still decreases towards the goal
+
+
+def test_geodesic_shaping_reaches_every_curriculum_goal():
+    """The shaping grid connects every level of the curriculum: no robot start reads a goal as unreachable."""
+    from sim.terrains import CURRICULUM
+    for terrain, difficulty in CURRICULUM:
+        for seed in range(3):
+            env = nav(terrain=terrain, difficulty=difficulty, n_robots=4, n_goals=4, seed=seed,
+                      shaping_metric="geodesic")
+            env.reset()
+            assert np.all(env._path_d < 1e3), (terrain, difficulty, seed)
+
+
+def test_step_batch_refuses_envs_with_different_reward_options():
+    from sim.navigation import step_batch
+    a, b = nav(n_robots=1, n_goals=1, seed=0), nav(n_robots=1, n_goals=1, seed=1, shaping_target="matching")
+    a.reset(), b.reset()
+    with pytest.raises(ValueError, match="share"):
+        step_batch([a, b], [np.zeros((1, 2)), np.zeros((1, 2))])
+    assert a.steps == 0 and b.steps == 0                    # nothing moved
