@@ -206,13 +206,23 @@ def run(args) -> int:
     L += ["", "Training commands and settings: `reports/navigation/<encoder>_run.json`; learning curves: "
           "`reports/navigation/<encoder>_learning_curves.png`. Reward shaping of the shipped policies: "
           f"GEE {_shaping(args.gee)}; concatenation {_shaping(args.concat)} (`sim/navigation.py`)."]
-    curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_test_curve.csv") for name in ("gee", "concat")}
-    if any(curve_rows.values()):
-        L += ["", "### Cross-corridor success during training", "",
-              "Checkpoints copied from the runs every 5 minutes, each evaluated on the cross-corridor test "
-              "(`multientity eval <checkpoints> --terrain cross_corridor --episodes N --csv "
-              "reports/navigation/<encoder>_test_curve.csv`; the runs are deterministic, so the checkpoint at "
-              "iteration k is what `multientity train ... --iterations k` gives).", "",
+    sections = (
+        ("validation", "### Choosing the shipped checkpoints: validation episodes",
+         "Checkpoints copied from the long runs (`long_run_<encoder>_*`) every 5 minutes, each evaluated on "
+         "50 cross-corridor episodes with seeds 5000 + k (`multientity eval <checkpoints> --terrain "
+         "cross_corridor --episodes 50 --seed 5000 --csv reports/navigation/<encoder>_validation.csv`). "
+         "Each encoder ships the checkpoint with the highest validation success (ties: more goals "
+         "reached); the test episodes above (seeds 1000 + k) play no part in the choice. Training is "
+         "deterministic, so the checkpoint at iteration k is what `multientity train ... --iterations k` "
+         "gives."),
+        ("test_curve", "### The same checkpoints on the test episodes",
+         "For the record, not for choosing: the checkpoints above on the first 50 test episodes "
+         "(seeds 1000 + k; `--seed 1000 --csv reports/navigation/<encoder>_test_curve.csv`)."))
+    for suffix, title, text in sections:
+        curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_{suffix}.csv") for name in ("gee", "concat")}
+        if not any(curve_rows.values()):
+            continue
+        L += ["", title, "", text, "",
               "| policy | iteration | training time (min) | agent-steps | episodes | success (95 % CI) | "
               "completion time (s) | goals reached |", "|---|---|---|---|---|---|---|---|"]
         for name, rows in curve_rows.items():
@@ -223,6 +233,18 @@ def run(args) -> int:
                          f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
                          f"{100 * float(r['ci95_high']):.1f}] | {ct} | "
                          f"{100 * float(r['goals_reached_fraction']):.1f} % |")
+        if suffix == "validation":
+            from rl import load_policy
+            notes = []
+            for name, rows in curve_rows.items():
+                if not rows:
+                    continue
+                best = max(rows, key=lambda r: (float(r["success_rate"]), float(r["goals_reached_fraction"]),
+                                                -float(r["iteration"] or 0)))
+                shipped = load_policy(getattr(args, name)).spec.get("iteration")
+                notes.append(f"{name}: best validation at iteration {best['iteration']}, shipped iteration "
+                             f"{shipped}" + ("" if str(shipped) == best["iteration"] else " (differs!)"))
+            L += ["", "Check: " + "; ".join(notes) + "."]
     ablation = _eval_rows(pathlib.Path(args.logs) / "shaping_ablation.csv")
     if ablation:
         L += ["", "### Which progress shaping (GEE, equal iterations)", "",

@@ -1,10 +1,12 @@
 """``multientity train TASK``: train a shared Beta-PPO policy with the GEE (or
 the concatenation ablation) on a batch of simulated environments.
 
-    # the shipped policies (checkpoints/, settings in reports/*/<encoder>_run.json; the two
-    # navigation runs were made side by side, one per core):
-    multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 3600 --minutes 60 --seed 0 --out runs/navigation_gee
-    multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 3600 --minutes 60 --seed 0 --out runs/navigation_concat
+    # the shipped policies (checkpoints/, settings in reports/*/<encoder>_run.json). Each is the
+    # checkpoint of a longer run (reports/navigation/long_run_*: --iterations 3600, stopped at
+    # about 2620, two runs side by side) with the best success on validation episodes
+    # (reports/navigation.md); training is deterministic, so these give the same weights:
+    multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 400 --seed 0 --out runs/navigation_gee
+    multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 1300 --seed 0 --out runs/navigation_concat
     multientity train centroid --encoder gee --iterations 450 --seed 0 --out runs/centroid_gee450
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
 
@@ -57,6 +59,9 @@ def add_arguments(parser):
     parser.add_argument("--shaping-target", choices=("goals", "nearest", "matching"), default=None,
                         help="navigation progress shaping towards: each goal's nearest robot, each robot's "
                              "nearest goal, or the greedy robot-goal matching (default: the env's, goals)")
+    parser.add_argument("--reward-scale", action="append", default=[], metavar="TERM=SCALE",
+                        help="navigation reward term scale, e.g. termination=100 (repeatable; "
+                             "sim.navigation.DEFAULT_SCALES lists the terms)")
     parser.add_argument("--entropy-coef", type=float, default=None)
     parser.add_argument("--learning-rate", type=float, default=None)
     parser.add_argument("--schedule", choices=("adaptive", "fixed"), default=None,
@@ -76,6 +81,17 @@ def env_options_from_args(args) -> dict:
             opts["shaping_metric"] = args.shaping_metric
         if getattr(args, "shaping_target", None):
             opts["shaping_target"] = args.shaping_target
+        scales = {}
+        for item in getattr(args, "reward_scale", None) or ():
+            name, sep, value = item.partition("=")
+            try:
+                scales[name.strip()] = float(value)
+            except ValueError:
+                raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}") from None
+            if not sep:
+                raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}")
+        if scales:
+            opts["reward_scales"] = scales
     return opts
 
 

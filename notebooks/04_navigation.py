@@ -58,10 +58,13 @@ CAT_CKPT = ROOT / "checkpoints" / "navigation_concat.npz"
 #
 # ```
 # multientity train navigation --encoder gee    --terrain curriculum --shaping-metric geodesic \
-#     --shaping-target matching --iterations 3600 --minutes 60 --seed 0
+#     --shaping-target matching --iterations 400 --seed 0
 # multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic \
-#     --shaping-target matching --iterations 3600 --minutes 60 --seed 0
+#     --shaping-target matching --iterations 1300 --seed 0
 # ```
+#
+# (each the checkpoint of a longer run with the best success on validation
+# episodes; `reports/navigation.md` says how it was chosen).
 #
 # Here: open terrain, a budget of seconds (minutes outside CI).
 
