@@ -17,11 +17,9 @@ interval, completion time and goals reached.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import pathlib
-import tempfile
 
 HELP = "evaluate a policy checkpoint or the greedy baseline on seeded navigation episodes"
 
@@ -40,6 +38,7 @@ CSV_FIELDS = ["agent", "iteration", "training_min", "agent_steps", "episodes", "
 
 def run(args) -> int:
     from multientity.evaluation import episode_env_kwargs, format_summary, make_agent, run_episodes, summarize
+    from rl.trainer import write_csv_atomic
 
     env_kwargs = episode_env_kwargs(args, record=args.gif)
     several = len(args.agent) > 1
@@ -74,19 +73,8 @@ def run(args) -> int:
                      "train_env_options": json.dumps(spec.get("extra", {}).get("env_options", {}),
                                                      sort_keys=True)})
         if args.csv:               # rewritten after every agent: a later failure keeps the rows so far
-            _write_rows(pathlib.Path(args.csv), rows)
+            write_csv_atomic(args.csv, rows, CSV_FIELDS)
     if args.csv:
         print(f"summary rows in {args.csv}")
     return 0
 
-
-def _write_rows(path, rows):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_", suffix=".csv")
-    with os.fdopen(fd, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-    from gee.checkpoint import default_file_mode
-    os.chmod(tmp, default_file_mode())
-    os.replace(tmp, path)

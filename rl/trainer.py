@@ -225,11 +225,14 @@ def _fmt_eta(s: float) -> str:
     return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def _write_csv(path, rows):
+def write_csv_atomic(path, rows, fieldnames=CSV_FIELDS):
+    """Write ``rows`` (dicts) to the CSV file ``path`` whole, via a temporary file and
+    ``os.replace``: a crash never leaves a partial file. Missing keys are left empty."""
     folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".csv")
     with os.fdopen(fd, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w = csv.DictWriter(f, fieldnames=fieldnames)
         w.writeheader()
         w.writerows(rows)
     from gee.checkpoint import default_file_mode
@@ -367,7 +370,7 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
                 rows = [r for r in csv.DictReader(f) if int(float(r["iteration"])) <= start_it]
     if start_it >= iterations:
         raise ValueError(f"the checkpoint is already at iteration {start_it} >= iterations={iterations}")
-    _write_csv(csv_path, rows)
+    write_csv_atomic(csv_path, rows)
 
     def make_spec(it):
         sp = {"architecture": arch, "entity_order": list(arch["entity_dims"]),
@@ -452,7 +455,7 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
         row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
                                           "explained_variance", "learning_rate", "grad_norm")})
         rows.append(row)
-        _write_csv(csv_path, rows)       # whole file, atomically: a crash never leaves a partial row
+        write_csv_atomic(csv_path, rows)       # whole file, atomically: a crash never leaves a partial row
         last = row
         run_s = time.perf_counter() - run_start
         budget_hit = max_seconds is not None and run_s >= max_seconds and it < iterations

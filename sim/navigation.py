@@ -70,6 +70,8 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .geodesic import GeodesicField
@@ -173,7 +175,8 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
 
     def nearest(D):        # (E, G) distance from each goal to its nearest live robot
         return np.where(robot_live[:, :, None], D, np.inf).min(1)
-    dist = nearest(euclid(robot_pos))
+    E1 = euclid(robot_pos)                                             # (E, R, G), used twice below
+    dist = nearest(E1)
     R = robot_pos.shape[1]
     d = robot_pos[:, :, None, :] - robot_pos[:, None, :, :]
     dd = (d * d).sum(-1)                                               # (E, R, R)
@@ -192,7 +195,7 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
             raise ValueError("robot_pos_before is required when shaping=True")
         if shaping_target not in SHAPING_TARGETS:
             raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
-        D0, D1 = (euclid(robot_pos_before), euclid(robot_pos)) if robot_goal_dist is None else robot_goal_dist
+        D0, D1 = (euclid(robot_pos_before), E1) if robot_goal_dist is None else robot_goal_dist
         open_before = goal_live & ~reached_before
         if shaping_target == "goals":       # Phi = -sum over open goals of the nearest robot's distance
             phi0 = -ordered_sum(np.where(open_before, nearest(D0), 0.0))
@@ -426,7 +429,7 @@ class NavigationEnv:
         self.current_terrain, self.goals = terrain, spec["goals"].astype(np.float64)
         self.episode_level = self.level if self.terrain == "curriculum" else float("nan")
         self.n_agents, self.n_goals = R, G
-        self._others = np.array([[j for j in range(R) if j != i] for i in range(R)], dtype=np.intp).reshape(R, R - 1)
+        self._others = others_index(R)
         self.reached = np.zeros(G, dtype=bool)
         self.short_goal_w = w.robot_pos.copy()                       # (R, 2) world
         self.hist = np.repeat(w.robot_pos[None], self.H * self.stride + 1, axis=0)  # (T, R, 2), newest last
@@ -585,6 +588,14 @@ class NavigationEnv:
         return fig
 
 
+@functools.lru_cache(maxsize=None)
+def others_index(n):
+    """(n, n - 1) int: row i lists the robots other than i, in index order (the neighbour order)."""
+    out = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
+    out.flags.writeable = False                    # shared between calls
+    return out
+
+
 def observe_batch(envs, slots, n_neighbors, n_goals):
     """The observations of several envs at once, in the slot layout of :class:`sim.vec.VecEnv`.
 
@@ -627,7 +638,7 @@ def observe_batch(envs, slots, n_neighbors, n_goals):
     local[:, 5] = frac.reshape(N)
     states = robot_states(pos.reshape(N, 2), yaw.reshape(N), vel.reshape(N, 2), hist.reshape(T, N, 2),
                           short.reshape(N, 2), H, stride).reshape(E, M, -1)
-    others = np.array([[j for j in range(M) if j != i] for i in range(M)], dtype=np.intp).reshape(M, M - 1)
+    others = others_index(M)
     S = states.shape[2]
     nb, nb_mask = neighbor_features(states.reshape(N, S), states[:, others].reshape(N, M - 1, S), H,
                                     e0.comm_radius)
