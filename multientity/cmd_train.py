@@ -25,9 +25,14 @@ curves. Compare encoders at equal ``--iterations``.
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import json
 import os
 import pathlib
+
+from rl import PPOConfig
+from sim.navigation import REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
 
@@ -53,19 +58,36 @@ def add_arguments(parser):
                         help="robots per episode: N or MIN-MAX (default: navigation 1-4, centroid 1-6)")
     parser.add_argument("--goals", default="1-4", help="goals per episode (navigation): N or MIN-MAX")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
-    parser.add_argument("--shaping-metric", choices=("euclidean", "geodesic"), default=None,
+    parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default=None,
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
                              "(default: the env's, euclidean)")
-    parser.add_argument("--shaping-target", choices=("goals", "nearest", "matching"), default=None,
+    parser.add_argument("--shaping-target", choices=SHAPING_TARGETS, default=None,
                         help="navigation progress shaping towards: each goal's nearest robot, each robot's "
                              "nearest goal, or the greedy robot-goal matching (default: the env's, goals)")
     parser.add_argument("--reward-scale", action="append", default=[], metavar="TERM=SCALE",
                         help="navigation reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES lists the terms)")
-    parser.add_argument("--entropy-coef", type=float, default=None)
-    parser.add_argument("--learning-rate", type=float, default=None)
-    parser.add_argument("--schedule", choices=("adaptive", "fixed"), default=None,
-                        help="learning-rate schedule (default: PPOConfig's, adaptive)")
+    parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
+                        help="navigation reward: 'potential' (the table's terms without the reward for "
+                             "lingering near unreached goals; the env's default) or 'paper' (as written)")
+    parser.add_argument("--validate-every", type=int, default=0, metavar="N",
+                        help="navigation: every N iterations, save a snapshot and evaluate it on "
+                             "--validate-episodes cross-corridor episodes (seeds --validate-seed + k) "
+                             "into validation.csv (0: never)")
+    parser.add_argument("--validate-episodes", type=int, default=50)
+    parser.add_argument("--validate-seed", type=int, default=5000)
+    group = parser.add_argument_group("PPO (rl.PPOConfig; unset flags keep its defaults)")
+    for f in dataclasses.fields(PPOConfig):
+        if f.name == "num_steps_per_env":
+            continue                                   # --steps-per-env above
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in (bool, "bool"):
+            group.add_argument(flag, action=argparse.BooleanOptionalAction, default=None,
+                               help=f"PPOConfig.{f.name} (default {f.default})")
+        else:
+            kind = {"int": int, "float": float, "str": str}.get(f.type if isinstance(f.type, str)
+                                                               else f.type.__name__, str)
+            group.add_argument(flag, type=kind, default=None, help=f"PPOConfig.{f.name} (default {f.default})")
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoint-every", type=int, default=10)
@@ -81,6 +103,8 @@ def env_options_from_args(args) -> dict:
             opts["shaping_metric"] = args.shaping_metric
         if getattr(args, "shaping_target", None):
             opts["shaping_target"] = args.shaping_target
+        if getattr(args, "reward_form", None):
+            opts["reward_form"] = args.reward_form
         scales = {}
         for item in getattr(args, "reward_scale", None) or ():
             name, sep, value = item.partition("=")
@@ -93,6 +117,25 @@ def env_options_from_args(args) -> dict:
         if scales:
             opts["reward_scales"] = scales
     return opts
+
+
+def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
+    """Policy -> {success_rate, goals_reached_fraction, completion_time_mean_s} on the paper's
+    test layout (4 robots in one corner room, goals in the other three), episodes
+    ``seed + k``, batched; the training options fix the observation layout."""
+    from multientity.evaluation import run_episodes_batched, summarize
+
+    if episodes < 1:
+        raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
+    kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_goals", "terrain")}
+    kw.update(n_robots=4, n_goals=3, terrain="cross_corridor", shaping=False)
+
+    def validate(policy):
+        s = summarize(run_episodes_batched(kw, policy, episodes, seed))
+        ct = s["completion_time_mean_s"]
+        return {"success_rate": s["success_rate"], "goals_reached_fraction": s["goals_reached_fraction"],
+                "completion_time_mean_s": float("nan") if ct is None else ct}
+    return validate
 
 
 def run(args) -> int:
@@ -110,12 +153,11 @@ def run(args) -> int:
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)
     cfg_kw = {"num_steps_per_env": args.steps_per_env}
-    if args.entropy_coef is not None:
-        cfg_kw["entropy_coef"] = args.entropy_coef
-    if args.learning_rate is not None:
-        cfg_kw["learning_rate"] = args.learning_rate
-    if args.schedule is not None:
-        cfg_kw["schedule"] = args.schedule
+    for f in dataclasses.fields(PPOConfig):
+        if f.name != "num_steps_per_env" and getattr(args, f.name, None) is not None:
+            cfg_kw[f.name] = getattr(args, f.name)
+    if args.task == "navigation" and "reward_gamma" not in env_options:
+        env_options["reward_gamma"] = cfg_kw.get("gamma", PPOConfig.gamma)   # the potential form's discount
     config = None if args.resume else PPOConfig(**cfg_kw)
     network = None if args.resume else {"encoder": args.encoder, "dtype": np.dtype(args.dtype).type}
     extra = {"task": args.task, "encoder": args.encoder, "env_options": env_options, "n_envs": args.envs}
@@ -125,9 +167,15 @@ def run(args) -> int:
         tmp = out / "run.json.tmp"
         tmp.write_text(json.dumps({"command": "multientity train", "settings": settings, **extra}, indent=2))
         os.replace(tmp, out / "run.json")
+    validate = None
+    if args.validate_every:
+        if args.task != "navigation":
+            raise ValueError("--validate-every: validation episodes exist for navigation only")
+        validate = cross_corridor_validation(env_options, args.validate_episodes, args.validate_seed)
     summary = train(venv, out, iterations=args.iterations, config=config, network=network, resume=args.resume,
                     seed=args.seed, checkpoint_every=args.checkpoint_every, extra_spec=extra,
-                    max_seconds=60 * args.minutes if args.minutes else None)
+                    max_seconds=60 * args.minutes if args.minutes else None, validate=validate,
+                    validate_every=args.validate_every or 0)
     if summary["budget_hit"]:
         print(f"wall-time cap of {args.minutes:g} min reached at iteration {summary['iteration']} "
               f"of {args.iterations}")

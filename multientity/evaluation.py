@@ -113,6 +113,45 @@ def run_episodes(env, agent, episodes: int, seed: int = 0, progress: str | None 
     return results
 
 
+def run_episodes_batched(env_kwargs: dict, agent, episodes: int, seed: int = 0) -> list[dict]:
+    """The episodes of :func:`run_episodes` (episode k: ``reset(seed=seed + k)``), all
+    stepped together in one batch (``NavigationEnv.step_batch`` / ``observe_batch``).
+
+    Faster for many short-lived evaluations (validation during training). A
+    policy's actions for a batch can differ in the last bit from those for one
+    episode (BLAS blocks rows by count), so an episode may end differently
+    from its :func:`run_episodes` twin; the reported test numbers use that one.
+    Returns the same per-episode dicts (``return`` omitted).
+    """
+    import sim
+    from sim.navigation import NavigationEnv
+
+    envs = [sim.make("navigation", **dict(env_kwargs, record=False)) for _ in range(int(episodes))]
+    for k, env in enumerate(envs):
+        env.reset(seed=seed + k)
+    slots = max(env.n_agents for env in envs)
+    active, results = list(range(len(envs))), {}
+    while active:
+        batch = [envs[k] for k in active]
+        counts = {c: max(env.entity_counts()[c] for env in batch) for c in ("neighbors", "goals")}
+        obs = NavigationEnv.observe_batch(batch, slots, counts)
+        act = agent.act(obs, deterministic=True)
+        per_env = [act[i * slots:i * slots + env.n_agents] for i, env in enumerate(batch)]
+        _, success, truncated, _ = NavigationEnv.step_batch(batch, per_env)
+        still = []
+        for i, k in enumerate(active):
+            if success[i] or truncated[i]:
+                env = envs[k]
+                results[k] = {"seed": seed + k, "success": bool(success[i]),
+                              "completion_time_s": float(env.completion_time_s) if success[i] else None,
+                              "goals_reached": int(env.reached.sum()), "n_goals": int(env.n_goals),
+                              "n_robots": int(env.n_agents)}
+            else:
+                still.append(k)
+        active = still
+    return [results[k] for k in range(len(envs))]
+
+
 def summarize(results: list[dict]) -> dict:
     """Success count and rate with its Wilson 95 % interval, completion time
     (mean, std over successful episodes, s), mean fraction of goals reached."""

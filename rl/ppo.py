@@ -53,6 +53,9 @@ class PPOConfig:
     max_grad_norm: float = 1.0            # global L2 gradient-norm clip
     normalize_advantage: bool = True      # advantages -> zero mean, unit std over the rollout's live entries
     num_steps_per_env: int = 24           # rollout length T (decisions per environment per iteration)
+    bootstrap_time_outs: bool = True      # time-out reward += gamma V(final_obs); False: a time-out is terminal
+    normalize_observations: bool = False  # standardise inputs with running mean/std (rl/normalizer.py)
+    scale_rewards: bool = False           # divide rewards by the running std of the discounted return
 
     def __post_init__(self):
         self.validate()
@@ -82,7 +85,8 @@ class PPOConfig:
             bad("schedule", "'adaptive' or 'fixed'")
         if self.lr_min > self.lr_max:
             bad("lr_min", f"<= lr_max ({self.lr_max})")
-        for name in ("use_clipped_value_loss", "normalize_advantage"):
+        for name in ("use_clipped_value_loss", "normalize_advantage", "bootstrap_time_outs",
+                     "normalize_observations", "scale_rewards"):
             if not isinstance(getattr(self, name), bool):
                 bad(name, "a bool")
         return self

@@ -38,6 +38,7 @@ import warnings
 import numpy as np
 
 from . import beta
+from .normalizer import ObsNormalizer, RewardScaler
 from .ppo import PPO, PPOConfig, RolloutStorage, bootstrap_time_outs
 
 KIND = "rl.train"        # spec["kind"] of the files written here
@@ -117,14 +118,21 @@ class Policy:
     """A trained policy: ``act(obs)`` -> actions in the task's bounds.
 
     ac: the ActorCritic; action_low, action_high: (m,) bounds; spec: the
-    checkpoint's spec (architecture, ``obs_layout``, config, task...).
+    checkpoint's spec (architecture, ``obs_layout``, config, task...);
+    obs_norm: the ObsNormalizer the policy was trained behind (None: raw
+    observations), applied by :meth:`act` and :meth:`network_input`.
     """
 
-    def __init__(self, ac, action_low, action_high, spec: dict | None = None):
+    def __init__(self, ac, action_low, action_high, spec: dict | None = None, obs_norm=None):
         self.ac = ac
         self.action_low = np.asarray(action_low, dtype=np.float64)
         self.action_high = np.asarray(action_high, dtype=np.float64)
         self.spec = spec or {}
+        self.obs_norm = obs_norm
+
+    def network_input(self, obs):
+        """The observation as the network sees it: normalised when the policy was trained so."""
+        return obs if self.obs_norm is None else self.obs_norm.normalize(obs)
 
     def act(self, obs, deterministic: bool = True, rng: np.random.Generator | None = None):
         """obs: dict with ``local`` (A, L) and each category ``c`` (A, K_c, d_c) + ``c_mask``.
@@ -137,7 +145,7 @@ class Policy:
             if c not in obs or c + "_mask" not in obs:
                 raise ValueError(f"obs lacks category {c!r} (or {c + '_mask'!r}) that this policy was trained "
                                  f"with; policy categories: {list(self.ac.config['entity_dims'])}")
-        out = self.ac.forward(obs)
+        out = self.ac.forward(self.network_input(obs))
         a, b = out["alpha"].astype(np.float64), out["beta"].astype(np.float64)
         if deterministic:
             x = beta.mean(a, b)
@@ -154,7 +162,7 @@ class Policy:
 def load_policy(path) -> Policy:
     """Load a policy from a trainer checkpoint or ``policy.npz``; ValueError on a bad/mismatched file."""
     from gee import CheckpointError
-    params, spec, _ = load_checkpoint(path)
+    params, spec, arrays = load_checkpoint(path)
     if "entity_order" not in spec:
         raise CheckpointError(f"{os.fspath(path)}: the spec lacks 'entity_order'")
     ac = _build_ac(_arch_in_order(spec), params, where=os.fspath(path))
@@ -162,7 +170,17 @@ def load_policy(path) -> Policy:
     if low.shape != (ac.action_dim,) or high.shape != (ac.action_dim,) or not np.all(high > low):
         raise CheckpointError(f"{os.fspath(path)}: action bounds {low.tolist()}, {high.tolist()} do not fit "
                               f"action_dim {ac.action_dim}")
-    return Policy(ac, low, high, spec)
+    obs_norm = None
+    if spec["config"].get("normalize_observations"):
+        try:
+            obs_norm = ObsNormalizer.from_state_dict(arrays)
+        except ValueError as err:
+            raise CheckpointError(f"{os.fspath(path)}: {err}") from None
+        want = {"local": ac.local_dim, **ac.config["entity_dims"]}
+        if obs_norm.dims != want:
+            raise CheckpointError(f"{os.fspath(path)}: observation statistics for {obs_norm.dims}, "
+                                  f"the network takes {want}")
+    return Policy(ac, low, high, spec, obs_norm)
 
 
 def evaluate(policy, venv, deterministic: bool = True, seed: int = 0) -> dict:
@@ -246,10 +264,84 @@ def read_csv(path) -> list[dict]:
         return [{k: float(v) if v != "" else float("nan") for k, v in row.items()} for row in csv.DictReader(f)]
 
 
+def _scatter(rows, values, n, fill=0.0):
+    """(n, ...) array holding ``values`` at the boolean ``rows`` and ``fill`` elsewhere."""
+    out = np.full((n,) + values.shape[1:], fill, dtype=values.dtype)
+    out[rows] = values
+    return out
+
+
+def collect_rollout(venv, obs, ppo, storage, rng, norm=None, scaler=None, window=None):
+    """Fill ``storage`` with ``T = storage.num_steps`` decisions of every slot of ``venv``.
+
+    The policy acts on the live slots only (``obs["agent_mask"]``); dead slots
+    get a placeholder action the environment ignores and are never trained on.
+    Per step: normalise the observation (``norm``, an ObsNormalizer frozen for
+    the rollout), sample, step, mask the reward to live slots, scale it
+    (``scaler``, a RewardScaler), and -- with ``cfg.bootstrap_time_outs`` --
+    add ``gamma * V(final_obs)`` to the reward of time-outs (a time-out is
+    then a cut of an endless task; without it the time limit is part of the
+    task and a time-out is terminal like any other end). Ended episodes'
+    metrics go to ``window`` (a deque). After the last step the normaliser
+    takes in the rollout's raw observations and GAE is computed.
+
+    Returns ``(obs, live_steps)``: the observation after the last step and
+    the number of live agent-steps collected.
+    """
+    cfg, categories = ppo.cfg, storage.categories
+    N, T = int(venv.n_slots), storage.num_steps
+    low, high = np.asarray(venv.action_low, float), np.asarray(venv.action_high, float)
+    prepare = (lambda o: norm.normalize(o)) if norm is not None else (lambda o: o)
+    raw_seen = []
+    storage.clear()
+    steps_live = 0
+    for _ in range(T):
+        mask = np.asarray(obs["agent_mask"], bool)
+        raw = _policy_obs(obs, categories)
+        pobs = prepare(raw)
+        a = ppo.act(_select(pobs, mask), rng)
+        x = _scatter(mask, a["x"], N, 0.5)
+        next_obs, reward, terminated, truncated, info = venv.step(beta.scale(x, low, high))
+        terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
+        if np.any(mask & ~(terminated | truncated) & ~np.asarray(next_obs["agent_mask"], bool)):
+            raise RuntimeError("environment protocol violated: a live slot went inactive without its "
+                               "episode ending (slots may change only at auto-reset)")
+        done = terminated | truncated
+        reward = np.where(mask, reward, 0.0)
+        if scaler is not None:
+            reward = scaler.scale(reward, done, mask)
+        if cfg.bootstrap_time_outs:
+            time_out = truncated & ~terminated & mask
+            final_v = np.zeros(N)
+            if time_out.any():
+                final_v[time_out] = ppo.value(_select(prepare(_policy_obs(info["final_obs"], categories)),
+                                                      time_out))
+            reward = bootstrap_time_outs(reward, truncated, terminated, final_v, cfg.gamma)
+        storage.add(pobs, x, _scatter(mask, a["alpha"], N, 1.0), _scatter(mask, a["beta"], N, 1.0),
+                    _scatter(mask, a["value"], N), _scatter(mask, a["log_prob"], N), reward, done, mask)
+        if norm is not None:
+            raw_seen.append(dict(raw, agent_mask=mask))
+        for ep in info.get("episodes", ()) if window is not None else ():
+            frac = ep["goals_reached"] / ep["n_goals"] if "goals_reached" in ep and "n_goals" in ep else np.nan
+            window.append((float(ep["return"]), bool(ep["success"]), float(ep["length"]), float(frac),
+                           float(ep.get("level", np.nan))))
+        steps_live += int(mask.sum())
+        obs = next_obs
+    last_mask = np.asarray(obs["agent_mask"], bool)
+    last_v = _scatter(last_mask, ppo.value(_select(prepare(_policy_obs(obs, categories)), last_mask)), N)
+    storage.finish(last_v, cfg)
+    for raw in raw_seen:                      # the statistics move only between rollouts
+        norm.update(raw)
+    if scaler is not None:
+        scaler.commit()
+    return obs, steps_live
+
+
 def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, network: dict | None = None,
           seed: int = 0, resume=False, checkpoint_every: int = 10, stats_window: int = 100,
           verbose: bool = True, plot: bool = True, stop_after: int | None = None,
-          extra_spec: dict | None = None, max_seconds: float | None = None) -> dict:
+          extra_spec: dict | None = None, max_seconds: float | None = None, validate=None,
+          validate_every: int = 0) -> dict:
     """Train a shared Beta-PPO policy on ``venv``; returns a summary dict.
 
     venv: batched environment (CONTRIBUTING.md protocol). out_dir: folder for
@@ -267,6 +359,13 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
     wall-time cap for this call: the run ends after the iteration that
     crosses it, checkpointing and writing ``policy.npz`` and the curves as if
     it had reached ``iterations`` (``summary["budget_hit"]`` says so).
+    validate: a function ``Policy -> dict`` of numbers (e.g. success on fixed
+    seeded episodes), called every ``validate_every`` iterations and at the
+    end; its rows (with iteration, agent-steps, training minutes) go to
+    ``<out_dir>/validation.csv`` and the policy of each call to
+    ``<out_dir>/snapshots/it_<iteration>.npz``. It must not touch the
+    trainer's RNG or environments, so training is the same with or without
+    it; its wall time is left out of ``time_s`` and of ``max_seconds``.
 
     Summary: ``out_dir``, ``checkpoint``, ``policy``, ``csv``, ``png``,
     ``iteration``, ``agent_steps``, ``last`` (the last CSV row) and ``ac``.
@@ -279,6 +378,9 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
         raise ValueError(f"checkpoint_every must be an integer >= 1, got {checkpoint_every!r}")
     if stop_after is not None and (not isinstance(stop_after, (int, np.integer)) or stop_after < 1):
         raise ValueError(f"stop_after must be None or an integer >= 1, got {stop_after!r}")
+    if validate is not None and (isinstance(validate_every, bool) or not isinstance(validate_every, (int, np.integer))
+                                 or validate_every < 1):
+        raise ValueError(f"validate_every must be an integer >= 1 with validate, got {validate_every!r}")
     if max_seconds is not None and not (isinstance(max_seconds, (int, float)) and max_seconds > 0):
         raise ValueError(f"max_seconds must be None or a number > 0, got {max_seconds!r}")
     if config is not None and not isinstance(config, PPOConfig):
@@ -330,6 +432,9 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
     categories = list(dims["entity_dims"])
     ppo = PPO(ac, config)
     rng = np.random.default_rng(seed)
+    norm = ObsNormalizer({"local": dims["local_dim"], **dims["entity_dims"]}) \
+        if config.normalize_observations else None
+    scaler = RewardScaler(N, config.gamma) if config.scale_rewards else None
     os.makedirs(out_dir, exist_ok=True)
 
     # ---- start or restore ----
@@ -341,6 +446,10 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
     else:
         _, arrays, spec = state
         ppo.load_state_dict(arrays)
+        if norm is not None:
+            norm = ObsNormalizer.from_state_dict(arrays)
+        if scaler is not None:
+            scaler.load_state_dict(arrays)
         rng.bit_generator.state = spec["rng_state"]
         start_it, agent_steps, env_steps = spec["iteration"], spec["agent_steps"], spec["env_steps"]
         elapsed = spec.get("elapsed_s", 0.0)
@@ -371,6 +480,10 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
     if start_it >= iterations:
         raise ValueError(f"the checkpoint is already at iteration {start_it} >= iterations={iterations}")
     write_csv_atomic(csv_path, rows)
+    val_path = os.path.join(out_dir, "validation.csv")
+    val_rows = []
+    if validate is not None and start_it > 0 and os.path.exists(val_path):
+        val_rows = [r for r in read_csv(val_path) if r["iteration"] <= start_it]
 
     def make_spec(it):
         sp = {"architecture": arch, "entity_order": list(arch["entity_dims"]),
@@ -382,8 +495,13 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
             sp["extra"] = extra_spec
         return sp
 
+    def norm_arrays():
+        return norm.state_dict() if norm is not None else {}
+
     def write_checkpoint(it):
-        arrays = dict(ppo.state_dict())
+        arrays = dict(ppo.state_dict(), **norm_arrays())
+        if scaler is not None:
+            arrays.update(scaler.state_dict())
         arrays.update({f"obs/{k}": v for k, v in obs.items()})
         w = list(window)
         arrays["window/return"] = np.array([x[0] for x in w], float)
@@ -402,7 +520,6 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
         save_checkpoint(ckpt_path, ac.params, sp, arrays)
 
     storage = RolloutStorage(T, categories)
-    gamma = config.gamma
     it = start_it
     run_start = time.perf_counter()
     done_this_call = 0
@@ -410,32 +527,7 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
     budget_hit = False
     while it < iterations:
         t0 = time.perf_counter()
-        storage.clear()
-        steps_live = 0
-        for _ in range(T):
-            mask = np.asarray(obs["agent_mask"], bool)
-            pobs = _policy_obs(obs, categories)
-            a = ppo.act(pobs, rng)
-            actions = beta.scale(a["x"], low, high)
-            next_obs, reward, terminated, truncated, info = venv.step(actions)
-            terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
-            if np.any(mask & ~(terminated | truncated) & ~np.asarray(next_obs["agent_mask"], bool)):
-                raise RuntimeError("environment protocol violated: a live slot went inactive without its "
-                                   "episode ending (slots may change only at auto-reset)")
-            time_out = truncated & ~terminated & mask
-            final_v = np.zeros(N)
-            if time_out.any():
-                final_v[time_out] = ppo.value(_select(_policy_obs(info["final_obs"], categories), time_out))
-            reward = bootstrap_time_outs(np.where(mask, reward, 0.0), truncated, terminated, final_v, gamma)
-            storage.add(pobs, a["x"], a["alpha"], a["beta"], a["value"], a["log_prob"], reward,
-                        terminated | truncated, mask)
-            for ep in info.get("episodes", ()):
-                frac = ep["goals_reached"] / ep["n_goals"] if "goals_reached" in ep and "n_goals" in ep else np.nan
-                window.append((float(ep["return"]), bool(ep["success"]), float(ep["length"]), float(frac),
-                               float(ep.get("level", np.nan))))
-            steps_live += int(mask.sum())
-            obs = next_obs
-        storage.finish(ppo.value(_policy_obs(obs, categories)), config)
+        obs, steps_live = collect_rollout(venv, obs, ppo, storage, rng, norm, scaler, window)
         stats = ppo.update(storage, rng)
         it += 1
         done_this_call += 1
@@ -473,15 +565,29 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
                   + f"vloss {row['value_loss']:.4f}  kl {row['kl']:.4f}  "
                   f"lr {row['learning_rate']:.1e}  {row['agent_steps_per_s']:6.0f} agent-steps/s  "
                   f"ETA {_fmt_eta(eta)}", flush=True)
+        if validate is not None and (it % validate_every == 0 or it == iterations or budget_hit):
+            t_val = time.perf_counter()
+            snap = os.path.join(out_dir, "snapshots", f"it_{it:06d}.npz")
+            save_checkpoint(snap, ac.params, make_spec(it), norm_arrays())
+            result = validate(load_policy(snap))
+            val_rows.append({"iteration": it, "agent_steps": agent_steps, "time_s": elapsed,
+                             **{k: float(v) for k, v in result.items()}})
+            write_csv_atomic(val_path, val_rows, list(val_rows[-1]))
+            val_s = time.perf_counter() - t_val
+            run_start += val_s                  # validation does not count against the budget
+            if verbose:
+                print(f"[it {it:4d}] validation: " + "  ".join(f"{k} {v:.4g}" for k, v in result.items())
+                      + f"  ({val_s:.0f} s)", flush=True)
         if stop:
             break
 
     summary = {"out_dir": out_dir, "checkpoint": ckpt_path, "csv": csv_path, "iteration": it,
+               "validation": val_rows,
                "agent_steps": agent_steps, "last": last, "ac": ac, "policy": None, "png": None,
                "budget_hit": budget_hit}
     if it == iterations or budget_hit:
         pol_path = os.path.join(out_dir, "policy.npz")
-        save_checkpoint(pol_path, ac.params, make_spec(it))
+        save_checkpoint(pol_path, ac.params, make_spec(it), norm_arrays())
         summary["policy"] = pol_path
         if plot:
             from .plotting import plot_learning_curves

@@ -44,6 +44,29 @@ decision period ``dt = 0.1 s``:
 - ``neighbor`` [-1]: fraction of robots with another robot centre closer than 1 m,
 - ``collision`` [-2]: fraction of robots that touched a wall or robot in the decision.
 
+The table's reward pays for lingering (``reward_form="paper"``): ``distance``
+pays every decision while a goal is *unreached*, ``motion`` every decision
+while robots move, and both stop when the last goal is touched and the
+episode ends. Circling 0.8-0.9 m from the last goal earns 0.3-0.36 per
+decision, which is worth more discounted return than touching it whenever
+more than ~4.5 s remain (``tests/test_sim_navigation.py`` computes it), and
+late in long training runs return rose while success fell. The default
+``reward_form="potential"`` keeps each term's scale and slope but removes the
+incentive:
+
+- ``distance`` [5]: ``gamma * Phi(s') - Phi(s)`` with
+  ``Phi = sum over goals of (1 if reached else exp(-d^2))`` (potential-based
+  shaping, Ng, Harada & Russell 1999, with ``gamma = reward_gamma``, PPO's
+  discount): approaching a goal pays what ``exp(-d^2)`` rises by, touching it
+  pays the rest up to 1, and staying anywhere pays nothing (slightly less
+  than nothing: ``(gamma - 1) Phi``);
+- ``motion`` [1]: ``mean clip(|v|, 0, 1) - 1`` (<= 0): the same slope in the
+  speed, but a cost of being slow instead of a wage for moving.
+
+Every other term is already a one-off or <= 0, so with time-outs treated as
+terminal, ending an episode by success is worth more than any way of
+lingering, for any time left.
+
 Added shaping (``shaping=True``, the default; clearly labelled, set
 ``shaping=False`` for the paper's reward only), because ``exp(-d^2)`` is zero at
 15-30 m and teaches nothing within this machine's budget:
@@ -151,11 +174,12 @@ def greedy_matching(dist, robot_live, goal_open):
 
 
 SHAPING_TARGETS = ("goals", "nearest", "matching")
+REWARD_FORMS = ("potential", "paper")
 
 
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
-                       robot_goal_dist=None, shaping_target="goals"):
+                       robot_goal_dist=None, shaping_target="goals", reward_form="potential", gamma=0.99):
     """Team reward terms of one decision for E envs at once, padded: each term (E,).
 
     robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
@@ -164,8 +188,11 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     bool; success (E,) bool; robot_goal_dist None (straight-line distances)
     or ``(before (E, R, G), now (E, R, G))`` robot-to-goal distances (m), e.g.
     geodesic. Padded robots and goals may hold anything. See
-    :func:`reward_terms` for the terms and ``shaping_target``.
+    :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``
+    and ``gamma``.
     """
+    if reward_form not in REWARD_FORMS:
+        raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
     sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
     n_robots = robot_live.sum(1)                                       # (E,)
 
@@ -185,9 +212,20 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     close = (dd.min(2) < 1.0) & robot_live
     speed = np.sqrt((robot_vel * robot_vel).sum(-1))
     open_now = goal_live & ~reached_now
+    motion = ordered_sum(np.where(robot_live, np.minimum(speed, 1.0), 0.0)) / n_robots        # in [0, 1]
+    if reward_form == "paper":
+        distance = dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2), 0.0))
+    else:   # "potential": gamma Phi(s') - Phi(s), Phi = sum over goals of (1 if reached else exp(-d^2))
+        if robot_pos_before is None:
+            raise ValueError("robot_pos_before is required when reward_form='potential'")
+        dist0 = nearest(euclid(robot_pos_before))
+        phi0 = ordered_sum(np.where(goal_live, np.where(reached_before, 1.0, np.exp(-dist0 ** 2)), 0.0))
+        phi1 = ordered_sum(np.where(goal_live, np.where(reached_now, 1.0, np.exp(-dist ** 2)), 0.0))
+        distance = gamma * phi1 - phi0
+        motion = motion - 1.0                  # <= 0: slowness costs, moving earns nothing to keep
     t = {"termination": sc["termination"] * success.astype(np.float64),
-         "distance": sc["distance"] * dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2), 0.0)),
-         "motion": sc["motion"] * dt * ordered_sum(np.where(robot_live, np.minimum(speed, 1.0), 0.0)) / n_robots,
+         "distance": sc["distance"] * distance,
+         "motion": sc["motion"] * dt * motion,
          "neighbor": sc["neighbor"] * dt * (np.count_nonzero(close, axis=1) / n_robots),
          "collision": sc["collision"] * dt * np.count_nonzero(collided & robot_live, axis=1) / n_robots}
     if shaping:
@@ -217,7 +255,8 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
 
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
-                 scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals"):
+                 scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
+                 reward_form="potential", gamma=0.99):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
@@ -227,6 +266,9 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     ``(before (R, G), now (R, G))`` of robot-to-goal path lengths (m) -- the
     geodesic field of ``shaping_metric="geodesic"``. ``shaping_target``: what
     ``shaping_progress`` measures progress towards (module docstring).
+    ``reward_form``: ``"paper"`` (the table's per-decision terms) or
+    ``"potential"`` (the same terms without the reward for lingering; module
+    docstring); ``gamma``: the discount the potential form is written for.
     Returns a dict term -> float; the reward is the sum of its values. (One
     env of :func:`reward_terms_batch`.)
     """
@@ -237,7 +279,7 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
                            np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
                            np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
                            None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
-                           shaping_target)
+                           shaping_target, reward_form, gamma)
     return {k: float(v[0]) for k, v in t.items()}
 
 
@@ -344,7 +386,8 @@ class NavigationEnv:
     def __init__(self, n_robots=(1, 4), n_goals=(1, 4), terrain="open", seed=None, difficulty=0.5,
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
-                 curriculum_level=0, shaping_metric="euclidean", shaping_target="goals"):
+                 curriculum_level=0, shaping_metric="euclidean", shaping_target="goals",
+                 reward_form="potential", reward_gamma=0.99):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -365,6 +408,10 @@ class NavigationEnv:
             raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
         if shaping_metric not in SHAPING_METRICS:
             raise ValueError(f"shaping_metric must be one of {SHAPING_METRICS}, got {shaping_metric!r}")
+        if reward_form not in REWARD_FORMS:
+            raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
+        if not 0.0 < float(reward_gamma) <= 1.0:
+            raise ValueError(f"reward_gamma must be in (0, 1], got {reward_gamma!r}")
         if not 0 <= int(curriculum_level) < len(CURRICULUM):
             raise ValueError(f"curriculum_level must be in [0, {len(CURRICULUM) - 1}], got {curriculum_level!r}")
         self.terrain, self.difficulty = terrain, float(difficulty)
@@ -373,6 +420,7 @@ class NavigationEnv:
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
         self.shaping_metric, self.shaping_target = shaping_metric, shaping_target
+        self.reward_form, self.reward_gamma = reward_form, float(reward_gamma)
         self._field = None                       # GeodesicField of the episode (geodesic shaping only)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.record, self.level = bool(record), int(curriculum_level)
@@ -674,11 +722,12 @@ def step_batch(envs, actions):
     ``truncated (E,)`` bool and the reward terms ``{term: (E,)}``.
     """
     e0 = envs[0]
-    same = (e0.dt, e0.scales, e0.shaping, e0.shaping_metric, e0.shaping_target)
+    same = (e0.dt, e0.scales, e0.shaping, e0.shaping_metric, e0.shaping_target, e0.reward_form, e0.reward_gamma)
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
-        if (env.dt, env.scales, env.shaping, env.shaping_metric, env.shaping_target) != same:
+        if (env.dt, env.scales, env.shaping, env.shaping_metric, env.shaping_target, env.reward_form,
+                env.reward_gamma) != same:
             raise ValueError("step_batch: the envs must share dt, reward scales and shaping options")
         env.check_actions(a)
     begun = [env._begin_step(a) for env, a in zip(envs, actions)]
@@ -705,7 +754,8 @@ def step_batch(envs, actions):
             now[e, :A, :Ge] = env._path_d
         robot_goal_dist = (before, now)
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
-                               e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target)
+                               e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target,
+                               e0.reward_form, e0.reward_gamma)
     reward = sum(terms.values())
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):

@@ -7,7 +7,7 @@ import pytest
 
 import sim
 from sim.baseline import GreedyBaseline, run_episode
-from sim.navigation import DEFAULT_SCALES, reward_terms
+from sim.navigation import DEFAULT_SCALES, goal_touch_distance, reward_terms
 
 
 def nav(**kw):
@@ -165,7 +165,7 @@ def test_reward_terms_on_constructed_situations():
     before = np.array([False, False, False])
     now = np.array([False, False, True])
     collided = np.array([True, False, False])
-    t = reward_terms(pos, vel, goals, before, now, collided, success=False, dt=dt,
+    t = reward_terms(pos, vel, goals, before, now, collided, success=False, dt=dt, reward_form="paper",
                      robot_pos_before=pos - np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]]))
     assert t["termination"] == 0.0
     # unreached goals: goal 0 at 1 m from robot 0, goal 1 at 20 m from robot 2 (exp(-400) ~ 0); goal 2 reached
@@ -180,12 +180,74 @@ def test_reward_terms_on_constructed_situations():
     d_after = 1.0 + 20.0
     assert t["shaping_progress"] == pytest.approx(d_before - d_after)
     t2 = reward_terms(pos, vel, goals, now, np.ones(3, bool), np.zeros(3, bool), success=True, dt=dt,
-                      shaping=False)
+                      shaping=False, reward_form="paper")
     assert t2["termination"] == 10.0 and t2["distance"] == 0.0 and t2["collision"] == 0.0
     assert "shaping_progress" not in t2                                      # faithful reward only
     t3 = reward_terms(pos[:1], vel[:1], goals, before, before, np.zeros(1, bool), False, dt=dt,
-                      scales={"distance": 0.0}, shaping=False)
+                      scales={"distance": 0.0}, shaping=False, reward_form="paper")
     assert t3["neighbor"] == 0.0 and t3["distance"] == 0.0                    # one robot: no neighbours
+
+
+def test_potential_reward_terms_on_a_constructed_situation():
+    """reward_form='potential': distance = gamma Phi(s') - Phi(s) with reached goals counting 1,
+    motion = mean clip(|v|, 0, 1) - 1; the other terms as in the paper's form."""
+    dt, g = 0.1, 0.95
+    before_pos = np.array([[0.0, 0.0], [5.0, 0.0]])
+    pos = np.array([[0.0, 0.5], [5.0, 0.0]])                  # robot 0 moved 0.5 m towards goal 0
+    vel = np.array([[0.5, 0.0], [2.0, 0.0]])
+    goals = np.array([[0.0, 2.0], [5.0, 0.3]])                # goal 1 is touched by robot 1 now
+    r0, r1 = np.array([False, False]), np.array([False, True])
+    t = reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), success=False, dt=dt, gamma=g,
+                     robot_pos_before=before_pos, reward_form="potential")
+    phi0 = math.exp(-4.0) + math.exp(-0.09)
+    phi1 = math.exp(-1.5 ** 2) + 1.0
+    assert t["distance"] == pytest.approx(5.0 * (g * phi1 - phi0))
+    assert t["motion"] == pytest.approx(1.0 * dt * ((0.5 + 1.0) / 2 - 1.0))
+    paper = reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), success=False, dt=dt,
+                         robot_pos_before=before_pos, reward_form="paper")
+    for k in ("termination", "neighbor", "collision", "shaping_progress", "shaping_goal"):
+        assert t[k] == paper[k]
+    with pytest.raises(ValueError, match="reward_form"):
+        reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), False, reward_form="hover",
+                     robot_pos_before=before_pos)
+    with pytest.raises(ValueError, match="reward_form"):
+        nav(reward_form="nope")
+    with pytest.raises(ValueError, match="reward_gamma"):
+        nav(reward_gamma=0.0)
+
+
+@pytest.mark.parametrize("form", ["potential", "paper"])
+def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(form):
+    """One robot circles 0.85 m from the last open goal at 1 m/s (without touching it: its
+    0.25 m half-width leaves 0.6 m > the 0.5 m goal radius) until the time limit, or touches
+    the goal now and ends the episode. With time-outs terminal and gamma = 0.99, touching now
+    must be worth more than circling for n decisions, for every n up to the 450 of an
+    episode, and more than circling first and touching it later. The paper's form pays for
+    circling: beyond about 4 s left, lingering wins there (the loophole this form fixes)."""
+    gamma, dt, d = 0.99, 0.1, 0.85
+    goals = np.array([[0.0, 0.0], [20.0, 0.0]])                        # goal 1 reached earlier
+    reached = np.array([False, True])
+
+    def terms(p0, p1, v, now_reached, success):
+        return sum(reward_terms(np.array([p1]), np.array([v]), goals, reached, now_reached,
+                                np.zeros(1, bool), success, dt=dt, robot_pos_before=np.array([p0]),
+                                reward_form=form, gamma=gamma).values())
+    a0, a1 = 0.0, 1.0 * dt / d                                         # 0.1 m along the circle
+    circle = lambda a: np.array([d * math.cos(a), d * math.sin(a)])      # noqa: E731
+    tangent = np.array([-math.sin(a1), math.cos(a1)])
+    assert goal_touch_distance(circle(a1)[None], np.array([a1 + math.pi / 2]), goals[:1])[0, 0] > 0.5
+    linger = terms(circle(a0), circle(a1), tangent, reached, False)
+    finish = terms(circle(a0), 0.7 * circle(a0) / d, np.array([-1.0, 0.0]), np.array([True, True]), True)
+    n = np.arange(1, 451)
+    linger_n = linger * (1 - gamma ** n) / (1 - gamma)                  # circle n decisions, time out
+    later_n = linger * (1 - gamma ** (n - 1)) / (1 - gamma) + gamma ** (n - 1) * finish
+    if form == "potential":
+        assert linger < 0 < finish
+        assert finish > linger_n.max() and finish >= later_n.max()
+    else:
+        assert linger > 0.3 and linger_n[-1] > 2 * finish               # the loophole, measured
+        first = int(n[np.argmax(linger_n > finish)])
+        assert 30 <= first <= 50, first                                 # lingering pays beyond ~4 s left
 
 
 def test_progress_shaping_targets_on_a_constructed_situation():
