@@ -32,6 +32,7 @@ SUBCOMMANDS = {
     "hub": "multientity.cmd_hub",
     "deploy": "multientity.cmd_deploy",
     "reproduce": "multientity.cmd_reproduce",
+    "compare-runs": "multientity.cmd_compare_runs",
     "gradcheck": "multientity.cmd_gradcheck",
     "baseline": "multientity.cmd_baseline",
 }

@@ -1,0 +1,110 @@
+"""Benchmark: training throughput beside the simulation alone, same configuration, same run.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_train.py                 # navigation, 16 envs, 3 rounds
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_train.py --iterations 4 --rounds 3 --profile 25
+
+Per round it measures, on the environments ``multientity train navigation``
+builds (16 envs, 1-4 robots and goals, terrain curriculum, geodesic shaping
+towards the greedy matching):
+
+- sim only: ``VecEnv.step`` with uniformly random actions, as many steps as
+  one training iteration collects, in agent-decisions per second (live robots
+  only, as the trainer counts them);
+- training: ``rl.train`` iterations (rollout + PPO update) in agent-steps
+  per second, the figure ``progress.csv`` logs.
+
+Rounds alternate the two so that a change of machine load hits both alike;
+the medians and their ratio are printed. Goal: training >= 0.6 x sim-only.
+``--profile N`` adds the N most expensive functions of one training
+iteration (cProfile, cumulative time). Timings on a shared machine are noisy:
+compare ratios from one run, not figures from different runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import os
+import pstats
+import tempfile
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import sim  # noqa: E402
+from rl import PPOConfig, train  # noqa: E402
+
+ENV_OPTIONS = dict(n_robots=(1, 4), n_goals=(1, 4), terrain="curriculum", shaping_metric="geodesic",
+                   shaping_target="matching")
+
+
+def make_venv(n_envs, seed):
+    return sim.make_vec("navigation", n_envs=n_envs, seed=seed, record=False, **ENV_OPTIONS)
+
+
+def sim_only(n_envs, steps, seed):
+    """Agent-decisions/s of ``steps`` batch steps with random actions (reset excluded)."""
+    venv = make_venv(n_envs, seed)
+    obs = venv.reset()
+    rng = np.random.default_rng(seed)
+    live = 0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        live += int(obs["agent_mask"].sum())
+        a = rng.uniform(venv.action_low, venv.action_high, size=(venv.n_slots, venv.action_dim))
+        obs, *_ = venv.step(a)
+    return live / (time.perf_counter() - t0)
+
+
+def training(n_envs, steps_per_env, iterations, seed, profile=None):
+    """Agent-steps/s of ``iterations`` training iterations (env construction and reset excluded)."""
+    cfg = PPOConfig(num_steps_per_env=steps_per_env, normalize_observations=True, scale_rewards=True,
+                    bootstrap_time_outs=False)
+    venv = make_venv(n_envs, seed)
+    with tempfile.TemporaryDirectory() as out:
+        if profile is not None:
+            profile.enable()
+        s = train(venv, out, iterations=iterations, config=cfg, network={"encoder": "gee", "dtype": np.float32},
+                  seed=seed, verbose=False, plot=False, checkpoint_every=10 ** 6)
+        if profile is not None:
+            profile.disable()
+    return s["agent_steps"] / s["last"]["time_s"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--envs", type=int, default=16)
+    ap.add_argument("--steps-per-env", type=int, default=64)
+    ap.add_argument("--iterations", type=int, default=3, help="training iterations per round")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--profile", type=int, default=0, metavar="N", help="print the N top functions of training")
+    args = ap.parse_args(argv)
+    sims, trains = [], []
+    for r in range(args.rounds):
+        sims.append(sim_only(args.envs, args.steps_per_env * args.iterations, args.seed + r))
+        trains.append(training(args.envs, args.steps_per_env, args.iterations, args.seed + r))
+        print(f"round {r + 1}: sim only {sims[-1]:,.0f} agent-decisions/s, training {trains[-1]:,.0f} "
+              f"agent-steps/s", flush=True)
+    s_med, t_med = float(np.median(sims)), float(np.median(trains))
+    print(f"navigation, {args.envs} envs x 1-4 robots, curriculum, {args.steps_per_env} steps per env per "
+          f"iteration: sim only {s_med:,.0f} agent-decisions/s, training {t_med:,.0f} agent-steps/s "
+          f"(medians of {args.rounds} rounds)")
+    print(f"training / sim only: {t_med / s_med:.2f} (goal >= 0.6)")
+    if args.profile:
+        prof = cProfile.Profile()
+        training(args.envs, args.steps_per_env, 1, args.seed, profile=prof)
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(args.profile)
+        lines = [ln for ln in buf.getvalue().splitlines() if ln.strip()]
+        start = next(i for i, ln in enumerate(lines) if ln.lstrip().startswith("ncalls"))
+        print(f"cProfile of one training iteration (top {args.profile} by cumulative time):")
+        print("\n".join(lines[start:start + args.profile + 1]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

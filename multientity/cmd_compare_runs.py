@@ -1,0 +1,159 @@
+"""``multientity compare-runs``: training recipes side by side over seeds, from their validation curves.
+
+    multientity compare-runs "fixed=runs/l11/gee_fixed_s0,runs/l11/gee_fixed_s1" \\
+        "baseline=runs/long/navigation_gee" --out reports/navigation/recipes.md
+
+Each argument is ``LABEL=RUN[,RUN...]``: a recipe and its runs (one per seed).
+A run is a training folder with ``validation.csv`` (``train --validate-every``)
+or a CSV file of the same kind (``eval --csv`` rows of snapshots: iteration,
+training_min or time_s, agent_steps, success_rate). For every recipe the
+table gives, per seed and as min / median / max over seeds: the last
+snapshot's validation success, the best, the first time (minutes,
+agent-steps) it reached the threshold (``--threshold``, 90 %), whether every
+later snapshot stayed at or above it ("held"), and the lowest success after
+first reaching it. A PNG beside the table draws every seed's curve.
+Nothing is chosen or dropped: every snapshot of every run counts.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+
+HELP = "compare training recipes over seeds from their validation curves (table + plot)"
+
+
+def add_arguments(parser):
+    parser.add_argument("recipes", nargs="+", metavar="LABEL=RUN[,RUN...]",
+                        help="a recipe's label and its runs (training folders or validation CSVs)")
+    parser.add_argument("--threshold", type=float, default=0.9, help="validation success to reach and hold")
+    parser.add_argument("--out", default="runs/compare_runs.md", help="markdown file to write (PNG beside it)")
+
+
+def parse_recipe(text: str):
+    label, sep, runs = text.partition("=")
+    if not sep or not label.strip() or not runs.strip():
+        raise ValueError(f"expected LABEL=RUN[,RUN...], got {text!r}")
+    return label.strip(), [r.strip() for r in runs.split(",") if r.strip()]
+
+
+def read_curve(run) -> list[dict]:
+    """Validation rows of a run, sorted by iteration: iteration, minutes, agent_steps, success."""
+    path = pathlib.Path(run)
+    if path.is_dir():
+        path = path / "validation.csv"
+    if not path.is_file():
+        raise ValueError(f"{run}: no validation.csv (train with --validate-every) and not a CSV file")
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            try:
+                minutes = float(r["time_s"]) / 60 if r.get("time_s") not in (None, "") else float(r["training_min"])
+                rows.append({"iteration": int(float(r["iteration"])), "minutes": minutes,
+                             "agent_steps": int(float(r["agent_steps"])), "success": float(r["success_rate"])})
+            except (KeyError, ValueError) as err:
+                raise ValueError(f"{path}: a row lacks iteration, time_s/training_min, agent_steps or "
+                                 f"success_rate ({err})") from None
+    if not rows:
+        raise ValueError(f"{path}: no validation rows")
+    return sorted(rows, key=lambda r: r["iteration"])
+
+
+def curve_stats(rows: list[dict], threshold: float) -> dict:
+    """Last, best, first time at >= threshold, held-after-first, lowest-after-first of one curve."""
+    first = next((k for k, r in enumerate(rows) if r["success"] >= threshold), None)
+    out = {"last": rows[-1]["success"], "best": max(r["success"] for r in rows),
+           "last_iteration": rows[-1]["iteration"], "last_agent_steps": rows[-1]["agent_steps"],
+           "first_minutes": None, "first_agent_steps": None, "held": False, "low_after_first": None}
+    if first is not None:
+        after = [r["success"] for r in rows[first:]]
+        out.update(first_minutes=rows[first]["minutes"], first_agent_steps=rows[first]["agent_steps"],
+                   held=min(after) >= threshold, low_after_first=min(after))
+    return out
+
+
+def _spread(values, fmt):
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "never"
+    s = f"{fmt % np.min(vals)} / {fmt % np.median(vals)} / {fmt % np.max(vals)}"
+    return s + ("" if len(vals) == len(values) else f" ({len(vals)} of {len(values)} seeds)")
+
+
+def table(recipes: dict, threshold: float) -> list[str]:
+    pct = lambda x: None if x is None else 100 * x      # noqa: E731
+    L = [f"| recipe | seeds | snapshots per seed | last snapshot: success % (min / median / max) | best % | "
+         f"first >= {threshold:.0%}: minutes | agent-steps (M) | held >= {threshold:.0%} after | "
+         f"lowest after first % |", "|---|---|---|---|---|---|---|---|---|"]
+    for label, runs in recipes.items():
+        st = [curve_stats(rows, threshold) for rows in runs.values()]
+        L.append(f"| {label} | {len(st)} | {', '.join(str(len(r)) for r in runs.values())} | "
+                 f"{_spread([pct(s['last']) for s in st], '%.0f')} | {_spread([pct(s['best']) for s in st], '%.0f')} | "
+                 f"{_spread([s['first_minutes'] for s in st], '%.1f')} | "
+                 f"{_spread([None if s['first_agent_steps'] is None else s['first_agent_steps'] / 1e6 for s in st], '%.2f')} | "
+                 f"{sum(s['held'] for s in st)} of {len(st)} | "
+                 f"{_spread([pct(s['low_after_first']) for s in st], '%.0f')} |")
+    L += ["", "| recipe | run | iteration | agent-steps (M) | minutes | validation success % |", "|---|---|---|---|---|---|"]
+    for label, runs in recipes.items():
+        for run, rows in runs.items():
+            for r in rows:
+                L.append(f"| {label} | `{run}` | {r['iteration']} | {r['agent_steps'] / 1e6:.2f} | "
+                         f"{r['minutes']:.1f} | {100 * r['success']:.0f} |")
+    return L
+
+
+def plot(recipes: dict, threshold: float, png_path) -> str:
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for k, (label, runs) in enumerate(recipes.items()):
+        for j, rows in enumerate(runs.values()):
+            ax.plot([r["agent_steps"] / 1e6 for r in rows], [100 * r["success"] for r in rows], "o-",
+                    color=f"C{k}", alpha=0.8, ms=3, label=label if j == 0 else None)
+    ax.axhline(100 * threshold, color="0.5", ls="--", lw=1)
+    ax.set_xlabel("agent-steps (millions)")
+    ax.set_ylabel("validation success (%)")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    folder = os.path.dirname(os.path.abspath(png_path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=100)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, png_path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return os.fspath(png_path)
+
+
+def run(args) -> int:
+    if not 0 < args.threshold <= 1:
+        raise ValueError(f"--threshold must be in (0, 1], got {args.threshold}")
+    recipes = {}
+    for text in args.recipes:
+        label, runs = parse_recipe(text)
+        recipes[label] = {r: read_curve(r) for r in runs}
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    png = out.with_suffix(".png")
+    plot(recipes, args.threshold, png)
+    L = [f"Validation success of each recipe's runs (plot: `{png.name}`); written by "
+         f"`multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".tmp_", suffix=".md")
+    with os.fdopen(fd, "w") as f:
+        f.write("\n".join(L))
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, out)
+    print("\n".join(L[2:3 + 1 + len(recipes)]))
+    print(f"outputs in {out.parent}/ ({out.name}, {png.name})")
+    return 0

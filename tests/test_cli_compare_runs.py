@@ -1,0 +1,50 @@
+"""multientity compare-runs: per-seed statistics of validation curves, on constructed curves."""
+
+import csv
+
+import pytest
+
+from multientity import cli
+from multientity.cmd_compare_runs import curve_stats, parse_recipe, read_curve
+
+
+def _write(path, successes, minutes_col="time_s"):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["iteration", "agent_steps", minutes_col, "success_rate"])
+        w.writeheader()
+        for k, s in enumerate(successes):
+            w.writerow({"iteration": 100 * (k + 1), "agent_steps": 250_000 * (k + 1),
+                        minutes_col: 300 * (k + 1) if minutes_col == "time_s" else 5 * (k + 1),
+                        "success_rate": s})
+    return path
+
+
+def test_curve_stats_first_held_and_lowest_after_first(tmp_path):
+    rows = read_curve(_write(tmp_path / "a.csv", [0.2, 0.92, 0.95, 0.88, 0.97]))
+    st = curve_stats(rows, 0.9)
+    assert st["last"] == 0.97 and st["best"] == 0.97
+    assert st["first_minutes"] == 10.0 and st["first_agent_steps"] == 500_000
+    assert st["held"] is False and st["low_after_first"] == 0.88          # one dip below 90 % counts
+    held = curve_stats(read_curve(_write(tmp_path / "b.csv", [0.5, 0.9, 0.91], "training_min")), 0.9)
+    assert held["held"] is True and held["first_minutes"] == 10.0
+    never = curve_stats(read_curve(_write(tmp_path / "c.csv", [0.1, 0.2])), 0.9)
+    assert never["first_minutes"] is None and never["held"] is False
+
+
+def test_compare_runs_writes_table_and_plot_and_rejects_bad_input(tmp_path, capsys):
+    (tmp_path / "run1").mkdir()
+    _write(tmp_path / "run1" / "validation.csv", [0.5, 0.95, 0.96])
+    _write(tmp_path / "run2.csv", [0.4, 0.93, 0.86])
+    out = tmp_path / "cmp" / "table.md"
+    assert cli.main(["compare-runs", f"new={tmp_path / 'run1'},{tmp_path / 'run2.csv'}",
+                     "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| new | 2 | 3, 3 | 86 / 91 / 96 |" in text and "1 of 2" in text
+    assert out.with_suffix(".png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="LABEL=RUN"):
+        parse_recipe("no-label")
+    with pytest.raises(ValueError, match="validation.csv"):
+        read_curve(tmp_path / "missing")
+    (tmp_path / "empty.csv").write_text("iteration,agent_steps,time_s,success_rate\n")
+    with pytest.raises(ValueError, match="no validation rows"):
+        read_curve(tmp_path / "empty.csv")
