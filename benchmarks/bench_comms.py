@@ -17,7 +17,7 @@ over `--procs` processes (default 4, i.e. 5 robot threads per process).
 Latency = wall time of one publish() + fetch() pair in the robot's process
 (perf_counter), also split into publish and fetch. Prints p50 / p99 / max in ms.
 
-Goals (issue 7): p50 <= 1 ms for one robot; p99 <= 10 ms at 20 robots x 20 Hz.
+Goals (docs/measured.md, "Performance goals"): p50 <= 1 ms for one robot; p99 <= 10 ms at 20 robots x 20 Hz.
 The machine has 2 cores shared with other work: the figures are noisy.
 """
 

@@ -22,7 +22,7 @@ Configs:
          step (only preconditioning and warm start added), maxiter 100.
   noprecond  fast without the Hessian preconditioning (shows what it buys).
 
-Goal (issue 6): <= 20 ms at R = 4 and <= 200 ms at R = 10 with the constraints
+Goal (docs/measured.md, "Performance goals"): <= 20 ms at R = 4 and <= 200 ms at R = 10 with the constraints
 held. Paper (C++, Ungar): 9.61 +- 0.29 ms at R = 4, 91.03 +- 5.52 ms at R = 10.
 The machine is shared: timings are noisy (the load average is printed).
 """

@@ -6,7 +6,7 @@
     python benchmarks/bench_sim.py --mpc --robots 2 4 --seeds 5 --rho-margin 0 0.1
                                     # MPC (and the P-controller) through pymunk on the centroid task
 
-Goal (issue 4): >= 10,000 agent-decisions/s for 16 navigation envs x 4 robots
+Goal (docs/measured.md, "Performance goals"): >= 10,000 agent-decisions/s for 16 navigation envs x 4 robots
 on the 2-core machine. Timings on a shared machine are noisy: quote them as such.
 """
 

@@ -1,4 +1,4 @@
-"""Decentralized deployment of a navigation policy over the hub (issue 7).
+"""Decentralized deployment of a navigation policy over the hub (docs/architecture.md, "Deployment").
 
 One episode of the navigation task, run the way real robots would run it:
 

@@ -1,4 +1,4 @@
-"""Beta-PPO for decentralized multi-robot policies (DESIGN.md §5).
+"""Beta-PPO for decentralized multi-robot policies (docs/translation.md, "Beta-PPO").
 
     from rl import beta, PPO, PPOConfig, train, load_policy
 

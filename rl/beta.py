@@ -1,4 +1,4 @@
-"""The Beta distribution as a bounded action distribution (DESIGN.md §5).
+"""The Beta distribution as a bounded action distribution (docs/translation.md, "Beta-PPO").
 
 The policy outputs, per action dimension, the two shape parameters
 ``alpha = softplus(z_a) + 1`` and ``beta = softplus(z_b) + 1`` (both > 1, so

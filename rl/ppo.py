@@ -2,7 +2,7 @@
 
 The algorithm is rsl_rl's PPO (the lab's implementation; names of config
 fields follow it) with the Gaussian replaced by a Beta per action dimension
-(``rl/beta.py``, DESIGN.md §5), and with no autograd: the gradient of the
+(``rl/beta.py``, docs/translation.md "Beta-PPO"), and with no autograd: the gradient of the
 loss w.r.t. the network outputs ``(alpha, beta, value)`` is written out below
 and handed to ``ActorCritic.backward``, which carries it to every parameter.
 
@@ -35,7 +35,7 @@ from . import beta
 
 @dataclass
 class PPOConfig:
-    """PPO hyperparameters; defaults are rsl_rl's (DESIGN.md §5)."""
+    """PPO hyperparameters; defaults are rsl_rl's (docs/translation.md, "Beta-PPO")."""
 
     num_learning_epochs: int = 5          # passes over each rollout per update
     num_mini_batches: int = 4             # minibatches per epoch (rollout split evenly)

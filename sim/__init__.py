@@ -7,7 +7,7 @@
     venv = sim.make_vec("navigation", n_envs=16, seed=0)                # flattened agent slots
 
 Tasks: ``"navigation"`` and ``"centroid"`` (implemented), ``"packing"``,
-``"soccer"`` (named by the API, not implemented yet: ``make`` says so).
+``"soccer"`` (named in docs/api.md, not implemented yet: ``make`` says so).
 
     env = sim.make("centroid", n_robots=4, seed=0)                     # actions (A, 3) body velocity
 """

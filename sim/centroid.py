@@ -1,4 +1,4 @@
-"""Centroid control (paper §IV-D, DESIGN.md §6 row "centroid"): bring the team's centroid to a goal.
+"""Centroid control (paper §IV-D, docs/translation.md "Centroid control"): bring the team's centroid to a goal.
 
 R cuboids -- the navigation robot (0.8 m x 0.5 m, 50 kg, force-limited
 control-body tracking, :mod:`sim.world`) -- must move so that the *centroid*

@@ -7,7 +7,7 @@ and returns a dict (all world frame, metres, radians):
 - ``walls`` list of axis-aligned rectangles (xmin, ymin, xmax, ymax),
 - ``robot_pos (R, 2)``, ``robot_yaw (R,)``, ``goals (G, 2)``.
 
-Names (API.md): ``open``, ``obstacles``, ``rooms``, ``cross_corridor``,
+Names (docs/api.md): ``open``, ``obstacles``, ``rooms``, ``cross_corridor``,
 ``dead_end``, ``blocked_waypoints``. ``difficulty`` in [0, 1] scales obstacle
 density (``obstacles``) and door width / room size (``rooms``); the fixed test
 maps ignore it. Goals are 15-30 m from the robots' centroid (paper §III-D)

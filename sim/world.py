@@ -7,7 +7,7 @@ Body frame of a robot: x forward, y left, origin at the robot's centre.
 A world vector ``v_w`` is seen in the body frame of a robot with yaw ``th`` as
 ``v_b = R(th)^T v_w`` with ``R(th) = [[cos, -sin], [sin, cos]]``.
 
-The robot (DESIGN §6). A legged robot abstracted kinematically: a 0.8 m x
+The robot (docs/translation.md, "The robot"). A legged robot abstracted kinematically: a 0.8 m x
 0.5 m box of 50 kg. Its command is a body-frame velocity ``(vx, vy, yaw_rate)``
 bounded to ``|vx| <= 2 m/s``, ``|vy| <= 1 m/s``, ``|yaw_rate| <= 1.5 rad/s``.
 The command is tracked by pymunk's *control body* pattern: a kinematic body
@@ -25,7 +25,7 @@ episode (0.05 m cells) so the robot's local occupancy map -- the paper's
 a vectorised NumPy lookup, not thousands of pymunk queries.
 
 Speed. Body states are read and commands written with ``pymunk.batch`` bulk
-get/set (MEASURED.md: ~3x faster than attribute access). Reproducibility:
+get/set (docs/measured.md, "pymunk": ~3x faster than attribute access). Reproducibility:
 a world built from the same inputs and stepped with the same commands is
 bit-for-bit identical; tasks rebuild a fresh World on every reset.
 """

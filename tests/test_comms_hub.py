@@ -58,7 +58,7 @@ def wait_until(predicate, timeout_s, step_s=0.02):
         time.sleep(step_s)
 
 
-# ---- the API of API.md ------------------------------------------------------
+# ---- the API of docs/api.md (comms) -----------------------------------------
 
 def test_publish_and_fetch_see_the_others_but_not_oneself(hub):
     with HubClient(addr(hub), 1) as a, HubClient(addr(hub), 2) as b, HubClient(addr(hub), 3) as c:

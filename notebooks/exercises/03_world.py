@@ -128,7 +128,7 @@ print(f"{int(m.sum())} of {m.size} map points see a wall")
 # %% [markdown]
 # ## 4. The observation dict
 #
-# One dict per step, agent axis first (DESIGN §3). `local` holds own body
+# One dict per step, agent axis first (docs/architecture.md, "The observation dict"). `local` holds own body
 # velocity and yaw rate, the current short goal, the fraction of time left
 # and the map; each entity category has its rows and a mask. A reached goal
 # stays an entity with its reached flag set (the paper's reach mask).
