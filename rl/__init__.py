@@ -10,6 +10,7 @@ pure-NumPy multi-agent task for learning checks.
 
 from . import beta
 from .ppo import PPO, PPOConfig
-from .trainer import Policy, evaluate, load_policy, train
+from .policy import Policy, evaluate, load_policy
+from .trainer import TrainConfig, train
 
 __all__ = ["beta", "PPO", "PPOConfig", "train", "load_policy", "Policy", "evaluate"]

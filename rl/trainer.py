@@ -1,218 +1,105 @@
-"""The training loop around ``rl.ppo``: rollouts, logs, checkpoints, resume, policies.
+"""The training loop around ``rl.ppo``: rollouts, logs, checkpoints, resume.
 
 ``train(venv, out_dir, iterations)`` runs Beta-PPO on a batched environment
-that follows the protocol of CONTRIBUTING.md ("The environment protocol":
-agent slots, ``agent_mask``, auto-reset, ``info["final_obs"]``,
-``info["episodes"]``). Per iteration it collects ``num_steps_per_env``
-decisions from every environment, updates the policy, appends one row to
-``<out_dir>/progress.csv`` and prints a progress line with an ETA. Every
-``checkpoint_every`` iterations (and at the end) it writes
-``<out_dir>/checkpoint.npz`` atomically: parameters, Adam state, learning
-rate, RNG state, step counts, the current observation and -- when the
-environment offers ``get_state()/set_state()`` -- the environment state, so
-``train(..., resume=True)`` continues bit for bit as if never interrupted.
-Environments that cannot save episodes in flight (pymunk: ``sim.VecEnv``)
-offer ``progress_state()/restore_progress()`` instead: a resume then starts
-fresh episodes that continue the saved episode stream and curriculum levels.
-At the end it writes ``policy.npz`` (parameters + spec only) and
-``learning_curves.png``.
+that follows the environment protocol (``docs/architecture.md``: agent
+slots, ``agent_mask``, auto-reset, ``info["final_obs"]``,
+``info["episodes"]``). One iteration reads top to bottom in :func:`train`:
 
-Checkpoint files use gee's format (``gee/checkpoint.py``: ``.npz`` read with
-``allow_pickle=False``, ``params/<name>``, the JSON spec in ``__spec__``); the
-spec carries ``kind = "rl.train"``, the architecture, observation layout,
-action bounds, PPO config, counts and versions; trainer state lives in the
-groups ``adam/``, ``ppo/``, ``obs/``, ``env/``, ``window/``.
+1. :func:`collect_rollout` -- ``T`` decisions of every live slot;
+2. ``PPO.update`` -- epochs x minibatches of the clipped loss (``rl/ppo.py``);
+3. :meth:`_Run.log` -- one row of ``<out_dir>/progress.csv`` and a progress
+   line with an ETA;
+4. every ``checkpoint_every`` iterations (and at the end)
+   :meth:`_Run.save` -- ``<out_dir>/checkpoint.npz``, atomically: parameters,
+   Adam state, learning rate, RNG state, step counts, the current
+   observation, normaliser statistics and -- when the environment offers
+   ``get_state()/set_state()`` -- the environment state, so
+   ``train(..., resume=True)`` continues bit for bit as if never interrupted.
+   Environments that cannot save episodes in flight (pymunk: ``sim.VecEnv``)
+   offer ``progress_state()/restore_progress()`` instead: a resume then
+   starts fresh episodes that continue the saved episode stream and
+   curriculum levels;
+5. optionally a validation of a snapshot (``validate``).
+
+At the end it writes ``policy.npz`` (parameters, spec, normaliser
+statistics) and ``learning_curves.png``. The file format is ``rl/policy.py``'s.
 """
 
 from __future__ import annotations
 
 import collections
 import csv
+import dataclasses
 import math
 import os
 import sys
 import tempfile
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
+from gee import ActorCritic
+from gee.checkpoint import default_file_mode
+
 from . import beta
 from .normalizer import ObsNormalizer, RewardScaler
+from .policy import _arch_in_order, _build_ac, load_checkpoint, load_policy, save_checkpoint
 from .ppo import PPO, PPOConfig, RolloutStorage, bootstrap_time_outs
 
-KIND = "rl.train"        # spec["kind"] of the files written here
-FORMAT_VERSION = 1       # spec["rl_format_version"]
 # "episodes" is the number of episodes in the statistics window (at most
 # ``stats_window``) that return_mean, success_rate and episode_length_mean
-# average over, not a running total.
+# average over, not a running total. goal_fraction_mean: mean over the window
+# of goals_reached / n_goals (tasks whose episodes report them, else empty);
+# level_mean: mean curriculum level the episodes were played at.
 CSV_FIELDS = ["iteration", "agent_steps", "env_steps", "time_s", "agent_steps_per_s", "episodes",
               "return_mean", "success_rate", "episode_length_mean", "surrogate_loss", "value_loss",
               "entropy", "kl", "clip_fraction", "explained_variance", "learning_rate", "grad_norm",
               "goal_fraction_mean", "level_mean"]
-# goal_fraction_mean: mean over the window of goals_reached / n_goals (tasks whose episodes
-# report them, else empty); level_mean: mean curriculum level the episodes were played at.
-# (After resuming a checkpoint written before these columns existed, they average only the
-# episodes since the resume until the window refills.)
+WINDOW_FIELDS = ("return", "success", "length", "goal_fraction", "level")     # one ended episode
+
+
+@dataclass
+class TrainConfig:
+    """How long and how a run goes (the algorithm's settings are ``PPOConfig``)."""
+
+    iterations: int                        # total PPO iterations (a resumed run counts those done)
+    seed: int = 0                          # seeds the network init and the trainer RNG (actions, minibatches)
+    checkpoint_every: int = 10             # iterations between checkpoints (and one at the end)
+    stats_window: int = 100                # ended episodes the logged means average over
+    verbose: bool = True                   # print a progress line per iteration
+    plot: bool = True                      # write learning_curves.png at the end
+    stop_after: int | None = None          # end after this many iterations of this call (checkpointing)
+    max_seconds: float | None = None       # wall-time cap of this call (validation excluded)
+    validate_every: int = 0                # iterations between validations (with ``validate``)
+
+    def validate(self, with_validation: bool) -> "TrainConfig":
+        """Raise ValueError naming the first bad field; returns self."""
+        def is_int(v):
+            return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+        for name in ("iterations", "checkpoint_every", "stats_window"):
+            if not is_int(getattr(self, name)) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.stop_after is not None and (not is_int(self.stop_after) or self.stop_after < 1):
+            raise ValueError(f"stop_after must be None or an integer >= 1, got {self.stop_after!r}")
+        if with_validation and (not is_int(self.validate_every) or self.validate_every < 1):
+            raise ValueError(f"validate_every must be an integer >= 1 with validate, got {self.validate_every!r}")
+        if self.max_seconds is not None and (isinstance(self.max_seconds, bool) or not isinstance(
+                self.max_seconds, (int, float)) or not self.max_seconds > 0):
+            raise ValueError(f"max_seconds must be None or a number > 0, got {self.max_seconds!r}")
+        return self
 
 
 # ----------------------------------------------------------------------------
-# Checkpoint files (gee's format: params + JSON spec + extra arrays)
-# ----------------------------------------------------------------------------
-
-def save_checkpoint(path, params: dict, spec: dict, extra: dict | None = None) -> None:
-    """``gee.save_checkpoint`` (atomic .npz: ``params/...``, ``__spec__``, extra groups) tagged as ours."""
-    from gee import save_checkpoint as _save
-    _save(path, params, dict(spec, kind=KIND, rl_format_version=FORMAT_VERSION), extra)
-
-
-def load_checkpoint(path):
-    """Read a checkpoint -> (params, spec, extra); ValueError (gee.CheckpointError) naming the problem."""
-    from gee import CheckpointError, load_checkpoint as _load
-    params, spec, extra = _load(path)
-    if spec.get("kind") != KIND:
-        raise CheckpointError(f"{os.fspath(path)}: kind {spec.get('kind')!r}, expected {KIND!r} "
-                              "(not written by rl.train)")
-    if spec.get("rl_format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{os.fspath(path)}: rl_format_version {spec.get('rl_format_version')}, "
-                              f"this code reads {FORMAT_VERSION}")
-    for key in ("architecture", "action_low", "action_high", "config"):
-        if key not in spec:
-            raise CheckpointError(f"{os.fspath(path)}: the spec lacks {key!r}")
-    return params, spec, extra
-
-
-def _arch_in_order(spec: dict) -> dict:
-    """The architecture with ``entity_dims`` in the order the network was built.
-
-    The order of the categories fixes the layout of the policy's input
-    features, but the JSON spec is written with sorted keys, so the trainer
-    also stores the order as a list (``spec["entity_order"]``).
-    """
-    arch = dict(spec["architecture"])
-    order = spec.get("entity_order")
-    if order is not None:
-        if sorted(order) != sorted(arch["entity_dims"]):
-            from gee import CheckpointError
-            raise CheckpointError(f"entity_order {order} does not list the categories {sorted(arch['entity_dims'])}")
-        arch["entity_dims"] = {c: arch["entity_dims"][c] for c in order}
-    return arch
-
-
-def _build_ac(arch: dict, params: dict | None = None, where: str = "checkpoint"):
-    from gee import ActorCritic, CheckpointError, assign_params
-    try:
-        ac = ActorCritic.from_spec(arch)
-    except (TypeError, ValueError) as err:
-        raise CheckpointError(f"{where}: cannot build its architecture: {err}") from None
-    if params is not None:
-        assign_params(ac.params, params, where=where)
-    return ac
-
-
-# ----------------------------------------------------------------------------
-# Deployable policy
-# ----------------------------------------------------------------------------
-
-class Policy:
-    """A trained policy: ``act(obs)`` -> actions in the task's bounds.
-
-    ac: the ActorCritic; action_low, action_high: (m,) bounds; spec: the
-    checkpoint's spec (architecture, ``obs_layout``, config, task...);
-    obs_norm: the ObsNormalizer the policy was trained behind (None: raw
-    observations), applied by :meth:`act` and :meth:`network_input`.
-    """
-
-    def __init__(self, ac, action_low, action_high, spec: dict | None = None, obs_norm=None):
-        self.ac = ac
-        self.action_low = np.asarray(action_low, dtype=np.float64)
-        self.action_high = np.asarray(action_high, dtype=np.float64)
-        self.spec = spec or {}
-        self.obs_norm = obs_norm
-
-    def network_input(self, obs):
-        """The observation as the network sees it: normalised when the policy was trained so."""
-        return obs if self.obs_norm is None else self.obs_norm.normalize(obs)
-
-    def act(self, obs, deterministic: bool = True, rng: np.random.Generator | None = None):
-        """obs: dict with ``local`` (A, L) and each category ``c`` (A, K_c, d_c) + ``c_mask``.
-
-        Returns (A, m) actions in ``[action_low, action_high]``: the Beta mean
-        when deterministic, else a sample (needs ``rng``). Rows whose
-        ``obs["agent_mask"]`` (if present) is False are zero.
-        """
-        for c, d in self.ac.config["entity_dims"].items():
-            if c not in obs or c + "_mask" not in obs:
-                raise ValueError(f"obs lacks category {c!r} (or {c + '_mask'!r}) that this policy was trained "
-                                 f"with; policy categories: {list(self.ac.config['entity_dims'])}")
-        out = self.ac.forward(self.network_input(obs))
-        a, b = out["alpha"].astype(np.float64), out["beta"].astype(np.float64)
-        if deterministic:
-            x = beta.mean(a, b)
-        else:
-            if rng is None:
-                raise ValueError("act(deterministic=False) needs rng=np.random.default_rng(seed)")
-            x = beta.sample(a, b, rng)
-        u = beta.scale(x, self.action_low, self.action_high)
-        if "agent_mask" in obs:
-            u[~np.asarray(obs["agent_mask"], bool)] = 0.0
-        return u
-
-
-def load_policy(path) -> Policy:
-    """Load a policy from a trainer checkpoint or ``policy.npz``; ValueError on a bad/mismatched file."""
-    from gee import CheckpointError
-    params, spec, arrays = load_checkpoint(path)
-    if "entity_order" not in spec:
-        raise CheckpointError(f"{os.fspath(path)}: the spec lacks 'entity_order'")
-    ac = _build_ac(_arch_in_order(spec), params, where=os.fspath(path))
-    low, high = np.asarray(spec["action_low"], float), np.asarray(spec["action_high"], float)
-    if low.shape != (ac.action_dim,) or high.shape != (ac.action_dim,) or not np.all(high > low):
-        raise CheckpointError(f"{os.fspath(path)}: action bounds {low.tolist()}, {high.tolist()} do not fit "
-                              f"action_dim {ac.action_dim}")
-    obs_norm = None
-    if spec["config"].get("normalize_observations"):
-        try:
-            obs_norm = ObsNormalizer.from_state_dict(arrays)
-        except ValueError as err:
-            raise CheckpointError(f"{os.fspath(path)}: {err}") from None
-        want = {"local": ac.local_dim, **ac.config["entity_dims"]}
-        if obs_norm.dims != want:
-            raise CheckpointError(f"{os.fspath(path)}: observation statistics for {obs_norm.dims}, "
-                                  f"the network takes {want}")
-    return Policy(ac, low, high, spec, obs_norm)
-
-
-def evaluate(policy, venv, deterministic: bool = True, seed: int = 0) -> dict:
-    """Run ``policy`` (a Policy, or anything with ``act(obs, deterministic, rng)``) on ``venv``
-    from a reset until the first episode of *every* environment has ended, and
-    score those ``venv.n_envs`` episodes (counting only first episodes avoids
-    the bias towards short ones). seed: for stochastic actions.
-
-    Returns ``{"episodes", "success_rate", "return_mean", "length_mean"}``.
-    """
-    rng = np.random.default_rng(seed)
-    obs, first = venv.reset(), {}
-    while len(first) < venv.n_envs:
-        obs, _, _, _, info = venv.step(policy.act(obs, deterministic=deterministic, rng=rng))
-        for ep in info.get("episodes", ()):
-            first.setdefault(ep["env"], ep)
-    eps = list(first.values())
-    return {"episodes": len(eps),
-            "success_rate": float(np.mean([e["success"] for e in eps])),
-            "return_mean": float(np.mean([e["return"] for e in eps])),
-            "length_mean": float(np.mean([e["length"] for e in eps]))}
-
-
-# ----------------------------------------------------------------------------
-# The loop
+# Small helpers: the protocol, CSV files
 # ----------------------------------------------------------------------------
 
 def _check_venv(venv):
     for name in ("n_slots", "action_dim", "local_dim", "entity_dims", "action_low", "action_high", "reset", "step"):
         if not hasattr(venv, name):
             raise ValueError(f"venv lacks {name!r}: it must follow the batched environment protocol "
-                             "(CONTRIBUTING.md)")
+                             "(docs/architecture.md)")
     m = int(venv.action_dim)
     low, high = np.asarray(venv.action_low, float), np.asarray(venv.action_high, float)
     if low.shape != (m,) or high.shape != (m,) or not np.all(high > low):
@@ -220,9 +107,13 @@ def _check_venv(venv):
     return low, high
 
 
-def _check_dims(arch: dict, venv, where: str):
-    want = dict(local_dim=int(venv.local_dim), entity_dims={c: int(d) for c, d in venv.entity_dims.items()},
+def _venv_dims(venv) -> dict:
+    return dict(local_dim=int(venv.local_dim), entity_dims={c: int(d) for c, d in venv.entity_dims.items()},
                 action_dim=int(venv.action_dim))
+
+
+def _check_dims(arch: dict, venv, where: str):
+    want = _venv_dims(venv)
     have = dict(local_dim=arch["local_dim"], entity_dims=dict(arch["entity_dims"]), action_dim=arch["action_dim"])
     if want != have:
         raise ValueError(f"{where} dimensions {have} do not match the environment's {want}")
@@ -245,17 +136,21 @@ def _fmt_eta(s: float) -> str:
 
 def write_csv_atomic(path, rows, fieldnames=CSV_FIELDS):
     """Write ``rows`` (dicts) to the CSV file ``path`` whole, via a temporary file and
-    ``os.replace``: a crash never leaves a partial file. Missing keys are left empty."""
+    ``os.replace``: a crash never leaves a partial file (nor the temporary one).
+    Missing keys are left empty."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".csv")
-    with os.fdopen(fd, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fieldnames)
-        w.writeheader()
-        w.writerows(rows)
-    from gee.checkpoint import default_file_mode
-    os.chmod(tmp, default_file_mode())
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fieldnames)
+            w.writeheader()
+            w.writerows(rows)
+        os.chmod(tmp, default_file_mode())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def read_csv(path) -> list[dict]:
@@ -263,6 +158,10 @@ def read_csv(path) -> list[dict]:
     with open(path, newline="") as f:
         return [{k: float(v) if v != "" else float("nan") for k, v in row.items()} for row in csv.DictReader(f)]
 
+
+# ----------------------------------------------------------------------------
+# The rollout
+# ----------------------------------------------------------------------------
 
 def _scatter(rows, values, n, fill=0.0):
     """(n, ...) array holding ``values`` at the boolean ``rows`` and ``fill`` elsewhere."""
@@ -337,261 +236,274 @@ def collect_rollout(venv, obs, ppo, storage, rng, norm=None, scaler=None, window
     return obs, steps_live
 
 
+# ----------------------------------------------------------------------------
+# A run: what a checkpoint holds, and the loop
+# ----------------------------------------------------------------------------
+
+class _Run:
+    """Everything that lives across iterations: network, PPO, RNG, normalisers, counters, logs.
+
+    Built by :meth:`start` (a new run) or :meth:`restore` (from a checkpoint);
+    :meth:`save` writes exactly what :meth:`restore` reads.
+    """
+
+    def __init__(self, venv, out_dir, ac, config: PPOConfig, opts: TrainConfig, extra_spec):
+        self.venv, self.out_dir, self.ac, self.config, self.opts = venv, os.fspath(out_dir), ac, config, opts
+        self.extra_spec = extra_spec
+        self.low, self.high = _check_venv(venv)
+        self.dims = _venv_dims(venv)
+        self.arch = ac.spec()
+        self.ppo = PPO(ac, config)
+        self.rng = np.random.default_rng(opts.seed)
+        self.norm = (ObsNormalizer({"local": self.dims["local_dim"], **self.dims["entity_dims"]})
+                     if config.normalize_observations else None)
+        self.scaler = RewardScaler(int(venv.n_slots), config.gamma) if config.scale_rewards else None
+        self.storage = RolloutStorage(config.num_steps_per_env, list(self.dims["entity_dims"]))
+        self.window = collections.deque(maxlen=int(opts.stats_window))
+        self.iteration = self.agent_steps = self.env_steps = 0
+        self.elapsed = 0.0                      # training wall time (s), validation excluded
+        self.rows, self.val_rows, self.obs = [], [], None
+        self.ckpt_path = os.path.join(self.out_dir, "checkpoint.npz")
+        self.csv_path = os.path.join(self.out_dir, "progress.csv")
+        self.val_path = os.path.join(self.out_dir, "validation.csv")
+
+    # ---- building ------------------------------------------------------------
+    @classmethod
+    def start(cls, venv, out_dir, config, network, opts, extra_spec):
+        config = (config or PPOConfig()).validate()
+        dims = _venv_dims(venv)
+        net = dict(network or {})
+        for k, v in dims.items():
+            if k in net and (dict(net[k]) if k == "entity_dims" else int(net[k])) != v:
+                raise ValueError(f"network[{k!r}]={net[k]!r} does not match the environment's {v!r}")
+            net[k] = v
+        net.setdefault("seed", int(opts.seed))
+        _check_batch(config, venv)
+        run = cls(venv, out_dir, ActorCritic(**net), config, opts, extra_spec)
+        os.makedirs(run.out_dir, exist_ok=True)
+        run.obs = venv.reset()
+        return run
+
+    @classmethod
+    def restore(cls, venv, out_dir, path, config, network, opts, extra_spec):
+        params, spec, arrays = load_checkpoint(path)
+        _check_dims(spec["architecture"], venv, f"checkpoint {path!r}")
+        ck_cfg = PPOConfig.from_dict(spec["config"]).validate()
+        if config is not None and config != ck_cfg:
+            raise ValueError(f"config differs from the checkpoint's ({path!r}); pass config=None to resume")
+        for k, v in (network or {}).items():
+            have = spec["architecture"].get(k)
+            if (list(v) if isinstance(v, (tuple, list)) else v) != have and not (
+                    k == "dtype" and np.dtype(v).name == have):
+                raise ValueError(f"network[{k!r}]={v!r} differs from the checkpoint's {have!r}")
+        _check_batch(ck_cfg, venv)
+        run = cls(venv, out_dir, _build_ac(_arch_in_order(spec), params, where=path), ck_cfg, opts, extra_spec)
+        os.makedirs(run.out_dir, exist_ok=True)
+        run.ppo.load_state_dict(arrays)
+        if run.norm is not None:
+            run.norm = ObsNormalizer.from_state_dict(arrays)
+        if run.scaler is not None:
+            run.scaler.load_state_dict(arrays)
+        run.rng.bit_generator.state = spec["rng_state"]
+        run.iteration, run.agent_steps, run.env_steps = spec["iteration"], spec["agent_steps"], spec["env_steps"]
+        run.elapsed = spec.get("elapsed_s", 0.0)
+        for values in zip(*(arrays[f"window/{k}"] for k in WINDOW_FIELDS)):
+            run.window.append((float(values[0]), bool(values[1]), float(values[2]), float(values[3]),
+                               float(values[4])))
+        run.obs = run._restore_env(spec, arrays)
+        if os.path.exists(run.csv_path):        # keep the rows up to the checkpoint, verbatim
+            with open(run.csv_path, newline="") as f:
+                run.rows = [r for r in csv.DictReader(f) if int(float(r["iteration"])) <= run.iteration]
+        if os.path.exists(run.val_path):
+            run.val_rows = [r for r in read_csv(run.val_path) if r["iteration"] <= run.iteration]
+        return run
+
+    def _restore_env(self, spec, arrays):
+        venv = self.venv
+        if "env_state" in spec and hasattr(venv, "set_state"):
+            venv.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env/")}, spec["env_state"])
+            return {k[4:]: v for k, v in arrays.items() if k.startswith("obs/")}
+        if "env_progress" in spec and hasattr(venv, "restore_progress"):
+            venv.restore_progress(spec["env_progress"])
+            warnings.warn("the environment cannot save its episodes in flight: resuming with fresh episodes "
+                          "that continue the saved episode stream and curriculum, so the run will not be "
+                          "bit-identical to an uninterrupted one")
+        else:
+            warnings.warn("the environment has no get_state/set_state: resuming from fresh episodes, "
+                          "so the run will not be bit-identical to an uninterrupted one")
+        return venv.reset()
+
+    # ---- files -----------------------------------------------------------------
+    def spec(self) -> dict:
+        sp = {"architecture": self.arch, "entity_order": list(self.arch["entity_dims"]),
+              "obs_layout": self.dims, "action_low": self.low.tolist(), "action_high": self.high.tolist(),
+              "config": self.config.to_dict(), "seed": int(self.opts.seed), "iteration": int(self.iteration),
+              "agent_steps": int(self.agent_steps), "env_steps": int(self.env_steps),
+              "elapsed_s": float(self.elapsed), "venv": type(self.venv).__name__}
+        if self.extra_spec:
+            sp["extra"] = self.extra_spec
+        return sp
+
+    def policy_arrays(self) -> dict:
+        """What a deployed policy needs besides the parameters: the observation statistics."""
+        return self.norm.state_dict() if self.norm is not None else {}
+
+    def save(self):
+        """The full trainer state to ``checkpoint.npz`` (atomic)."""
+        arrays = dict(self.ppo.state_dict(), **self.policy_arrays())
+        if self.scaler is not None:
+            arrays.update(self.scaler.state_dict())
+        arrays.update({f"obs/{k}": v for k, v in self.obs.items()})
+        w = list(self.window)
+        for j, (k, kind) in enumerate(zip(WINDOW_FIELDS, (float, bool, float, float, float))):
+            arrays[f"window/{k}"] = np.array([x[j] for x in w], kind)
+        sp = dict(self.spec(), rng_state=self.rng.bit_generator.state)
+        if hasattr(self.venv, "get_state"):
+            env_arrays, sp["env_state"] = self.venv.get_state()
+            arrays.update({f"env/{k}": v for k, v in env_arrays.items()})
+        elif hasattr(self.venv, "progress_state"):
+            sp["env_progress"] = self.venv.progress_state()
+        save_checkpoint(self.ckpt_path, self.ac.params, sp, arrays)
+
+    def save_policy(self, path) -> str:
+        save_checkpoint(path, self.ac.params, self.spec(), self.policy_arrays())
+        return os.fspath(path)
+
+    # ---- per iteration -------------------------------------------------------------
+    def log(self, live_steps: int, stats: dict, seconds: float) -> dict:
+        """Count the iteration, append its CSV row (file rewritten atomically) and return the row."""
+        self.iteration += 1
+        self.agent_steps += live_steps
+        self.env_steps += self.config.num_steps_per_env * int(getattr(self.venv, "n_envs", 1))
+        self.elapsed += seconds
+        w = list(self.window)
+
+        def mean(col):
+            vals = [x[col] for x in w if np.isfinite(x[col])]
+            return float(np.mean(vals)) if vals else ""
+        row = {"iteration": self.iteration, "agent_steps": self.agent_steps, "env_steps": self.env_steps,
+               "time_s": self.elapsed, "agent_steps_per_s": live_steps / seconds, "episodes": len(w),
+               "return_mean": mean(0), "success_rate": mean(1), "episode_length_mean": mean(2),
+               "goal_fraction_mean": mean(3), "level_mean": mean(4)}
+        row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
+                                          "explained_variance", "learning_rate", "grad_norm")})
+        self.rows.append(row)
+        write_csv_atomic(self.csv_path, self.rows)
+        return row
+
+    def print_progress(self, row: dict, eta_s: float):
+        def pct(k, name):
+            return f"{name} {row[k]:6.1%}  " if row[k] != "" else ""
+        print(f"[it {self.iteration:4d}/{self.opts.iterations}] "
+              + (f"return {row['return_mean']:7.3f}  " if row["return_mean"] != "" else "(no episode ended yet)  ")
+              + pct("success_rate", "success")
+              + (f"len {row['episode_length_mean']:5.1f}  " if row["episode_length_mean"] != "" else "")
+              + pct("goal_fraction_mean", "goals")
+              + (f"level {row['level_mean']:.2f}  " if row["level_mean"] != "" else "")
+              + f"vloss {row['value_loss']:.4f}  kl {row['kl']:.4f}  lr {row['learning_rate']:.1e}  "
+              f"{row['agent_steps_per_s']:6.0f} agent-steps/s  ETA {_fmt_eta(eta_s)}", flush=True)
+
+    def validate(self, validate) -> float:
+        """Snapshot the policy, run ``validate`` on it, append a row to validation.csv; returns seconds."""
+        t0 = time.perf_counter()
+        snap = self.save_policy(os.path.join(self.out_dir, "snapshots", f"it_{self.iteration:06d}.npz"))
+        result = validate(load_policy(snap))
+        self.val_rows.append({"iteration": self.iteration, "agent_steps": self.agent_steps, "time_s": self.elapsed,
+                              **{k: float(v) for k, v in result.items()}})
+        write_csv_atomic(self.val_path, self.val_rows, list(self.val_rows[-1]))
+        seconds = time.perf_counter() - t0
+        if self.opts.verbose:
+            print(f"[it {self.iteration:4d}] validation: " + "  ".join(f"{k} {v:.4g}" for k, v in result.items())
+                  + f"  ({seconds:.0f} s)", flush=True)
+        return seconds
+
+
+def _check_batch(config: PPOConfig, venv):
+    N, T = int(venv.n_slots), config.num_steps_per_env
+    if config.num_mini_batches > N * T:
+        raise ValueError(f"num_mini_batches={config.num_mini_batches} exceeds the {N * T} samples "
+                         f"of a rollout ({N} slots x {T} steps)")
+
+
 def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, network: dict | None = None,
-          seed: int = 0, resume=False, checkpoint_every: int = 10, stats_window: int = 100,
-          verbose: bool = True, plot: bool = True, stop_after: int | None = None,
-          extra_spec: dict | None = None, max_seconds: float | None = None, validate=None,
-          validate_every: int = 0) -> dict:
+          resume=False, validate=None, extra_spec: dict | None = None, **options) -> dict:
     """Train a shared Beta-PPO policy on ``venv``; returns a summary dict.
 
-    venv: batched environment (CONTRIBUTING.md protocol). out_dir: folder for
+    venv: batched environment (``docs/architecture.md``). out_dir: folder for
     ``progress.csv``, ``checkpoint.npz``, ``policy.npz``, ``learning_curves.png``.
-    iterations: total PPO iterations (a resumed run counts the ones done).
-    config: PPOConfig. network: ``gee.ActorCritic`` keyword arguments besides
-    the dimensions (``encoder``, ``encoder_hidden``, ``policy_hidden``,
-    ``dtype``...); dimensions given here must match the environment's.
-    seed: seeds the network init and the trainer RNG (actions, minibatches).
-    resume: False, True (``out_dir/checkpoint.npz``) or a checkpoint path;
-    config and network then come from the checkpoint (passing different ones
-    is an error). stop_after: end after this many iterations of this call
-    (checkpointing first), to split a run in pieces. extra_spec: JSON-able
-    facts (e.g. task options) stored in the checkpoint spec. max_seconds: a
-    wall-time cap for this call: the run ends after the iteration that
-    crosses it, checkpointing and writing ``policy.npz`` and the curves as if
-    it had reached ``iterations`` (``summary["budget_hit"]`` says so).
+    iterations and ``options``: the fields of :class:`TrainConfig` (``seed``,
+    ``checkpoint_every``, ``stats_window``, ``verbose``, ``plot``,
+    ``stop_after``, ``max_seconds``, ``validate_every``). config: PPOConfig.
+    network: ``gee.ActorCritic`` keyword arguments besides the dimensions
+    (``encoder``, ``encoder_hidden``, ``policy_hidden``, ``dtype``...);
+    dimensions given here must match the environment's. resume: False, True
+    (``out_dir/checkpoint.npz``) or a checkpoint path; config and network then
+    come from the checkpoint (passing different ones is an error).
+    extra_spec: JSON-able facts (e.g. task options) stored in the checkpoint
+    spec. ``max_seconds`` ends the run after the iteration that crosses it,
+    checkpointing and writing ``policy.npz`` and the curves as if it had
+    reached ``iterations`` (``summary["budget_hit"]`` says so).
     validate: a function ``Policy -> dict`` of numbers (e.g. success on fixed
     seeded episodes), called every ``validate_every`` iterations and at the
-    end; its rows (with iteration, agent-steps, training minutes) go to
+    end; its rows (with iteration, agent-steps, training seconds) go to
     ``<out_dir>/validation.csv`` and the policy of each call to
     ``<out_dir>/snapshots/it_<iteration>.npz``. It must not touch the
     trainer's RNG or environments, so training is the same with or without
     it; its wall time is left out of ``time_s`` and of ``max_seconds``.
 
     Summary: ``out_dir``, ``checkpoint``, ``policy``, ``csv``, ``png``,
-    ``iteration``, ``agent_steps``, ``last`` (the last CSV row) and ``ac``.
+    ``iteration``, ``agent_steps``, ``last`` (the last CSV row),
+    ``validation`` (its rows) and ``ac``.
     """
-    # ---- validate everything before any work ----
-    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
-        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
-    if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, (int, np.integer)) \
-            or checkpoint_every < 1:
-        raise ValueError(f"checkpoint_every must be an integer >= 1, got {checkpoint_every!r}")
-    if stop_after is not None and (not isinstance(stop_after, (int, np.integer)) or stop_after < 1):
-        raise ValueError(f"stop_after must be None or an integer >= 1, got {stop_after!r}")
-    if validate is not None and (isinstance(validate_every, bool) or not isinstance(validate_every, (int, np.integer))
-                                 or validate_every < 1):
-        raise ValueError(f"validate_every must be an integer >= 1 with validate, got {validate_every!r}")
-    if max_seconds is not None and not (isinstance(max_seconds, (int, float)) and max_seconds > 0):
-        raise ValueError(f"max_seconds must be None or a number > 0, got {max_seconds!r}")
+    # ---- check everything before any work ----
+    opts = TrainConfig(iterations=iterations, **options).validate(validate is not None)
     if config is not None and not isinstance(config, PPOConfig):
         raise TypeError(f"config must be a PPOConfig, got {type(config).__name__}")
-    low, high = _check_venv(venv)
-    out_dir = os.fspath(out_dir)
-    ckpt_path = os.path.join(out_dir, "checkpoint.npz")
-    csv_path = os.path.join(out_dir, "progress.csv")
-    dims = dict(local_dim=int(venv.local_dim), entity_dims={c: int(d) for c, d in venv.entity_dims.items()},
-                action_dim=int(venv.action_dim))
-
-    state = None
+    _check_venv(venv)
     if resume:
-        path = ckpt_path if resume is True else os.fspath(resume)
-        params, spec, arrays = load_checkpoint(path)
-        _check_dims(spec["architecture"], venv, f"checkpoint {path!r}")
-        ck_cfg = PPOConfig.from_dict(spec["config"])
-        if config is not None and config != ck_cfg:
-            raise ValueError(f"config differs from the checkpoint's ({path!r}); pass config=None to resume")
-        if network is not None:
-            for k, v in network.items():
-                have = spec["architecture"].get(k)
-                if (list(v) if isinstance(v, (tuple, list)) else v) != have and not (
-                        k == "dtype" and np.dtype(v).name == have):
-                    raise ValueError(f"network[{k!r}]={v!r} differs from the checkpoint's {have!r}")
-        config = ck_cfg
-        arch = _arch_in_order(spec)
-        state = (params, arrays, spec)
+        path = os.path.join(os.fspath(out_dir), "checkpoint.npz") if resume is True else os.fspath(resume)
+        run = _Run.restore(venv, out_dir, path, config, network, opts, extra_spec)
+        if run.iteration >= opts.iterations:
+            raise ValueError(f"the checkpoint is already at iteration {run.iteration} >= "
+                             f"iterations={opts.iterations}")
     else:
-        config = config or PPOConfig()
-        net = dict(network or {})
-        for k, v in dims.items():
-            if k in net and (dict(net[k]) if k == "entity_dims" else int(net[k])) != v:
-                raise ValueError(f"network[{k!r}]={net[k]!r} does not match the environment's {v!r}")
-            net[k] = v
-        net.setdefault("seed", int(seed))
-        arch = None
-    config.validate()
-    N, T = int(venv.n_slots), config.num_steps_per_env
-    if config.num_mini_batches > N * T:
-        raise ValueError(f"num_mini_batches={config.num_mini_batches} exceeds the {N * T} samples "
-                         f"of a rollout ({N} slots x {T} steps)")
-    if state is None:
-        from gee import ActorCritic
-        ac = ActorCritic(**net)
-    else:
-        ac = _build_ac(arch, state[0], where=path)
-    arch = ac.spec()
-    categories = list(dims["entity_dims"])
-    ppo = PPO(ac, config)
-    rng = np.random.default_rng(seed)
-    norm = ObsNormalizer({"local": dims["local_dim"], **dims["entity_dims"]}) \
-        if config.normalize_observations else None
-    scaler = RewardScaler(N, config.gamma) if config.scale_rewards else None
-    os.makedirs(out_dir, exist_ok=True)
+        run = _Run.start(venv, out_dir, config, network, opts, extra_spec)
+    write_csv_atomic(run.csv_path, run.rows)
 
-    # ---- start or restore ----
-    window = collections.deque(maxlen=int(stats_window))
-    if state is None:
-        start_it, agent_steps, env_steps, elapsed = 0, 0, 0, 0.0
-        obs = venv.reset()
-        rows = []
-    else:
-        _, arrays, spec = state
-        ppo.load_state_dict(arrays)
-        if norm is not None:
-            norm = ObsNormalizer.from_state_dict(arrays)
-        if scaler is not None:
-            scaler.load_state_dict(arrays)
-        rng.bit_generator.state = spec["rng_state"]
-        start_it, agent_steps, env_steps = spec["iteration"], spec["agent_steps"], spec["env_steps"]
-        elapsed = spec.get("elapsed_s", 0.0)
-        n_win = len(arrays["window/return"])
-        nan_col = np.full(n_win, np.nan)          # checkpoints from before these columns existed
-        for r_, s_, l_, g_, lv_ in zip(arrays["window/return"], arrays["window/success"],
-                                       arrays["window/length"], arrays.get("window/goal_fraction", nan_col),
-                                       arrays.get("window/level", nan_col)):
-            window.append((float(r_), bool(s_), float(l_), float(g_), float(lv_)))
-        obs = {k[4:]: v for k, v in arrays.items() if k.startswith("obs/")}
-        env_arrays = {k[4:]: v for k, v in arrays.items() if k.startswith("env/")}
-        if "env_state" in spec and hasattr(venv, "set_state"):
-            venv.set_state(env_arrays, spec["env_state"])
-        elif "env_progress" in spec and hasattr(venv, "restore_progress"):
-            venv.restore_progress(spec["env_progress"])
-            warnings.warn("the environment cannot save its episodes in flight: resuming with fresh episodes "
-                          "that continue the saved episode stream and curriculum, so the run will not be "
-                          "bit-identical to an uninterrupted one")
-            obs = venv.reset()
-        else:
-            warnings.warn("the environment has no get_state/set_state: resuming from fresh episodes, "
-                          "so the run will not be bit-identical to an uninterrupted one")
-            obs = venv.reset()
-        rows = []
-        if os.path.exists(csv_path):  # keep the rows up to the checkpoint, verbatim
-            with open(csv_path, newline="") as f:
-                rows = [r for r in csv.DictReader(f) if int(float(r["iteration"])) <= start_it]
-    if start_it >= iterations:
-        raise ValueError(f"the checkpoint is already at iteration {start_it} >= iterations={iterations}")
-    write_csv_atomic(csv_path, rows)
-    val_path = os.path.join(out_dir, "validation.csv")
-    val_rows = []
-    if validate is not None and start_it > 0 and os.path.exists(val_path):
-        val_rows = [r for r in read_csv(val_path) if r["iteration"] <= start_it]
-
-    def make_spec(it):
-        sp = {"architecture": arch, "entity_order": list(arch["entity_dims"]),
-              "obs_layout": dims, "action_low": low.tolist(), "action_high": high.tolist(),
-              "config": config.to_dict(), "seed": int(seed), "iteration": int(it),
-              "agent_steps": int(agent_steps), "env_steps": int(env_steps), "elapsed_s": float(elapsed),
-              "venv": type(venv).__name__}
-        if extra_spec:
-            sp["extra"] = extra_spec
-        return sp
-
-    def norm_arrays():
-        return norm.state_dict() if norm is not None else {}
-
-    def write_checkpoint(it):
-        arrays = dict(ppo.state_dict(), **norm_arrays())
-        if scaler is not None:
-            arrays.update(scaler.state_dict())
-        arrays.update({f"obs/{k}": v for k, v in obs.items()})
-        w = list(window)
-        arrays["window/return"] = np.array([x[0] for x in w], float)
-        arrays["window/success"] = np.array([x[1] for x in w], bool)
-        arrays["window/length"] = np.array([x[2] for x in w], float)
-        arrays["window/goal_fraction"] = np.array([x[3] for x in w], float)
-        arrays["window/level"] = np.array([x[4] for x in w], float)
-        sp = make_spec(it)
-        sp["rng_state"] = rng.bit_generator.state
-        if hasattr(venv, "get_state"):
-            env_arrays, env_meta = venv.get_state()
-            arrays.update({f"env/{k}": v for k, v in env_arrays.items()})
-            sp["env_state"] = env_meta
-        elif hasattr(venv, "progress_state"):
-            sp["env_progress"] = venv.progress_state()
-        save_checkpoint(ckpt_path, ac.params, sp, arrays)
-
-    storage = RolloutStorage(T, categories)
-    it = start_it
-    run_start = time.perf_counter()
-    done_this_call = 0
-    last = {}
-    budget_hit = False
-    while it < iterations:
+    # ---- the loop ----
+    run_start, done_this_call, budget_hit, last = time.perf_counter(), 0, False, {}
+    while run.iteration < opts.iterations:
         t0 = time.perf_counter()
-        obs, steps_live = collect_rollout(venv, obs, ppo, storage, rng, norm, scaler, window)
-        stats = ppo.update(storage, rng)
-        it += 1
+        run.obs, live_steps = collect_rollout(venv, run.obs, run.ppo, run.storage, run.rng, run.norm,
+                                              run.scaler, run.window)
+        stats = run.ppo.update(run.storage, run.rng)
+        last = run.log(live_steps, stats, time.perf_counter() - t0)
         done_this_call += 1
-        agent_steps += steps_live
-        env_steps += T * int(getattr(venv, "n_envs", 1))
-        dt = time.perf_counter() - t0
-        elapsed += dt
-        w = list(window)
-        row = {"iteration": it, "agent_steps": agent_steps, "env_steps": env_steps, "time_s": elapsed,
-               "agent_steps_per_s": steps_live / dt, "episodes": len(w),
-               "return_mean": np.mean([x[0] for x in w]) if w else float("nan"),
-               "success_rate": np.mean([x[1] for x in w]) if w else float("nan"),
-               "episode_length_mean": np.mean([x[2] for x in w]) if w else float("nan")}
-        for key, col in (("goal_fraction_mean", 3), ("level_mean", 4)):
-            vals = [x[col] for x in w if np.isfinite(x[col])]
-            row[key] = float(np.mean(vals)) if vals else ""
-        row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
-                                          "explained_variance", "learning_rate", "grad_norm")})
-        rows.append(row)
-        write_csv_atomic(csv_path, rows)       # whole file, atomically: a crash never leaves a partial row
-        last = row
         run_s = time.perf_counter() - run_start
-        budget_hit = max_seconds is not None and run_s >= max_seconds and it < iterations
-        stop = (stop_after is not None and done_this_call >= stop_after) or budget_hit
-        if it % checkpoint_every == 0 or it == iterations or stop:
-            write_checkpoint(it)
-        if verbose:
-            eta = run_s / done_this_call * (iterations - it)
-            if max_seconds is not None:
-                eta = min(eta, max(0.0, max_seconds - run_s))
-            print(f"[it {it:4d}/{iterations}] return {row['return_mean']:7.3f}  success {row['success_rate']:6.1%}  "
-                  f"len {row['episode_length_mean']:5.1f}  "
-                  + (f"goals {row['goal_fraction_mean']:6.1%}  " if row["goal_fraction_mean"] != "" else "")
-                  + (f"level {row['level_mean']:.2f}  " if row["level_mean"] != "" else "")
-                  + f"vloss {row['value_loss']:.4f}  kl {row['kl']:.4f}  "
-                  f"lr {row['learning_rate']:.1e}  {row['agent_steps_per_s']:6.0f} agent-steps/s  "
-                  f"ETA {_fmt_eta(eta)}", flush=True)
-        if validate is not None and (it % validate_every == 0 or it == iterations or budget_hit):
-            t_val = time.perf_counter()
-            snap = os.path.join(out_dir, "snapshots", f"it_{it:06d}.npz")
-            save_checkpoint(snap, ac.params, make_spec(it), norm_arrays())
-            result = validate(load_policy(snap))
-            val_rows.append({"iteration": it, "agent_steps": agent_steps, "time_s": elapsed,
-                             **{k: float(v) for k, v in result.items()}})
-            write_csv_atomic(val_path, val_rows, list(val_rows[-1]))
-            val_s = time.perf_counter() - t_val
-            run_start += val_s                  # validation does not count against the budget
-            if verbose:
-                print(f"[it {it:4d}] validation: " + "  ".join(f"{k} {v:.4g}" for k, v in result.items())
-                      + f"  ({val_s:.0f} s)", flush=True)
+        budget_hit = opts.max_seconds is not None and run_s >= opts.max_seconds and run.iteration < opts.iterations
+        stop = (opts.stop_after is not None and done_this_call >= opts.stop_after) or budget_hit
+        if run.iteration % opts.checkpoint_every == 0 or run.iteration == opts.iterations or stop:
+            run.save()
+        if opts.verbose:
+            eta = run_s / done_this_call * (opts.iterations - run.iteration)
+            if opts.max_seconds is not None:
+                eta = min(eta, max(0.0, opts.max_seconds - run_s))
+            run.print_progress(last, eta)
+        if validate is not None and (run.iteration % opts.validate_every == 0 or run.iteration == opts.iterations
+                                     or budget_hit):
+            run_start += run.validate(validate)         # validation does not count against the budget
         if stop:
             break
 
-    summary = {"out_dir": out_dir, "checkpoint": ckpt_path, "csv": csv_path, "iteration": it,
-               "validation": val_rows,
-               "agent_steps": agent_steps, "last": last, "ac": ac, "policy": None, "png": None,
-               "budget_hit": budget_hit}
-    if it == iterations or budget_hit:
-        pol_path = os.path.join(out_dir, "policy.npz")
-        save_checkpoint(pol_path, ac.params, make_spec(it), norm_arrays())
-        summary["policy"] = pol_path
-        if plot:
+    # ---- the end ----
+    summary = {"out_dir": run.out_dir, "checkpoint": run.ckpt_path, "csv": run.csv_path, "iteration": run.iteration,
+               "agent_steps": run.agent_steps, "last": last, "ac": run.ac, "policy": None, "png": None,
+               "budget_hit": budget_hit, "validation": run.val_rows}
+    if run.iteration == opts.iterations or budget_hit:
+        summary["policy"] = run.save_policy(os.path.join(run.out_dir, "policy.npz"))
+        if opts.plot:
             from .plotting import plot_learning_curves
-            summary["png"] = plot_learning_curves(csv_path, os.path.join(out_dir, "learning_curves.png"))
-    if verbose:
-        print(f"outputs in {out_dir}", file=sys.stdout)
+            summary["png"] = plot_learning_curves(run.csv_path, os.path.join(run.out_dir, "learning_curves.png"))
+    if opts.verbose:
+        print(f"outputs in {run.out_dir}", file=sys.stdout)
     return summary

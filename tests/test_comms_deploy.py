@@ -18,7 +18,7 @@ import pytest
 from comms.deploy import deploy, load_navigation_policy, robot_observation, run_in_process
 from multientity import cli
 from rl import PPOConfig
-from rl.trainer import save_checkpoint
+from rl.policy import save_checkpoint
 from sim.navigation import NavigationEnv, neighbor_features, robot_states, state_dim
 
 

@@ -9,7 +9,7 @@ agent-steps; ~12 s here), evaluated deterministically on 100 unseen episodes.
 
 from rl import PPOConfig, evaluate, train
 from rl.pointmass import PointMassVecEnv
-from rl.trainer import Policy
+from rl.policy import Policy
 
 
 def test_point_mass_is_learned_with_a_small_budget(tmp_path):
