@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpc.centroid_mpc import CentroidMPC, body_velocity, pairwise_distances, step
+from mpc.centroid_mpc import CentroidMPC
+from mpc.condensed import body_velocity, pairwise_distances, step
 
 
 def spawn(n_robots: int, seed: int, r_min: float = 5.0, r_max: float = 15.0, min_sep: float = 2.0,

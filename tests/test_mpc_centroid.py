@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mpc import CentroidMPC, block_matrix, body_velocity, pairwise_distances, prediction_matrices, step
-from mpc.blas_threads import blas_threads
+from mpc import CentroidMPC, MPCConfig, block_matrix, body_velocity, pairwise_distances, prediction_matrices, step
+from mpc.blas_threads import _libraries, blas_threads
 from mpc.closed_loop import run_closed_loop, spawn
 
 V_MAX = np.array([2.0, 1.0, 1.5])
@@ -161,7 +161,6 @@ def test_lazy_rows_give_the_all_rows_solution(yaw_mode):
 
 
 def test_blas_threads_restores_the_thread_count():
-    from mpc.blas_threads import _libraries
     libs = _libraries()
     with blas_threads(2):                             # (this module otherwise runs with 1)
         before = [g() for _, g in libs]
@@ -287,3 +286,65 @@ def test_check_plan_measures_violations():
     viol, _ = ctrl.check_plan(x)
     assert viol == pytest.approx(0.3)
     assert pairwise_distances(x[:, :, :2]).shape == (31, 1)
+
+
+# ---- the config: one dataclass, keyword options, no shared arrays, no silent overrides
+def test_editing_one_controllers_weights_leaves_every_other_alone():
+    first = CentroidMPC(2)
+    first.W_x[2] = 0.0                             # in-place edits of one controller's arrays
+    first.W_u[:] = 1.0
+    first.v_max[0] = 0.5
+    later = CentroidMPC(2)
+    np.testing.assert_array_equal(later.W_x, [0.0, 0.0, 10.0, 0.04, 0.04, 0.04])
+    np.testing.assert_array_equal(later.W_u, [1e-5, 1e-5, 0.01])
+    np.testing.assert_array_equal(later.v_max, V_MAX)
+    assert first.config.W_x[2] == 10.0 and MPCConfig().W_x[2] == 10.0
+    mine = np.array([0.0, 0.0, 5.0, 1.0, 1.0, 1.0])
+    ctrl = CentroidMPC(2, W_x=mine)
+    mine[2] = -1.0                                 # the caller's array is copied, not kept
+    assert ctrl.W_x[2] == 5.0
+
+
+def test_config_and_keyword_options_build_the_same_controller():
+    states, goal = spawn(2, 0)
+    u_kw, i_kw = CentroidMPC(2, maxiter=50, rho=0.9).solve(states, goal)
+    cfg = MPCConfig(maxiter=50, rho=0.9)
+    u_cfg, i_cfg = CentroidMPC(2, cfg).solve(states, goal)
+    np.testing.assert_array_equal(u_kw, u_cfg)
+    np.testing.assert_array_equal(i_kw["x_plan"], i_cfg["x_plan"])
+    over = CentroidMPC(2, cfg, maxiter=7)          # keyword options replace fields of a config
+    assert over.maxiter == 7 and over.rho == 0.9 and cfg.maxiter == 50
+    assert CentroidMPC(2).config == MPCConfig()
+
+
+@pytest.mark.parametrize("options,error,match", [
+    (dict(maxiterations=5), TypeError, "maxiterations"),
+    (dict(W_x=(1.0, 2.0)), ValueError, r"W_x must be 6 finite numbers >= 0, got \(1.0, 2.0\)"),
+    (dict(v_max=(2.0, 0.0, 1.5)), ValueError, "v_max must be 3 finite numbers > 0"),
+    (dict(dt=0.0), ValueError, "dt must be a finite number > 0, got 0.0"),
+    (dict(maxiter=2.5), ValueError, "maxiter must be a positive integer, got 2.5"),
+    (dict(active_margin=float("nan")), ValueError, "active_margin"),
+    (dict(pair_radius=-1.0), ValueError, "pair_radius"),
+])
+def test_bad_options_raise_naming_the_option(options, error, match):
+    with pytest.raises(error, match=match):
+        CentroidMPC(2, **options)
+
+
+@pytest.mark.parametrize("option", [dict(yaw_mode="fixed"), dict(n_blocks=5), dict(maxiter=30),
+                                    dict(active_margin=0.3)])
+def test_paper_formulation_refuses_options_it_would_override(option):
+    (name, value), = option.items()
+    with pytest.raises(ValueError, match=rf"paper_formulation=True .* conflicts with {name}={value!r}"):
+        CentroidMPC(2, paper_formulation=True, **option)
+
+
+def test_paper_formulation_accepts_the_values_it_sets_and_other_options():
+    ctrl = CentroidMPC(2, paper_formulation=True, yaw_mode="exact", n_blocks=30, maxiter=100, rho=0.9)
+    c = ctrl.config
+    assert (c.n_blocks, c.yaw_mode, c.maxiter, c.active_margin, c.rho) == (30, "exact", 100, np.inf, 0.9)
+    assert ctrl.B == 30 and ctrl.d == 3
+    assert MPCConfig.paper(N=20).n_blocks == 20
+    with pytest.raises(ValueError, match="not both"):
+        CentroidMPC(2, MPCConfig(), paper_formulation=True)
+
