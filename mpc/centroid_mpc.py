@@ -67,6 +67,8 @@ How it is solved (see notebook 05 for the derivations):
   ``info["max_violation"]`` (m or m/s, rad/s); status "constraint_violation"
   when it exceeds ``violation_tol`` (SLSQP may report success while violating);
   then, by default (``fallback="stop"``), u is the stop command u = -v/dt.
+  ``info["status_message"]`` says in words what happened, e.g. why a plan
+  from an SLSQP run stopped at its iteration cap (exit 9) is still returned.
 """
 
 from __future__ import annotations
@@ -122,12 +124,14 @@ class CentroidMPC(CondensedOCP):
         goal (2,): centroid target, world frame (m). yaw_ref (R,) optional yaw reference (rad;
         default: the measured yaw). Returns u (R, 3) world-frame accelerations [ax, ay, yaw_acc]
         (m/s^2, rad/s^2) for the first step, and info with
-          status: "optimal" | "iteration_limit" (cap reached, plan feasible) |
+          status: "optimal" | "iteration_limit" (SLSQP exit 9: the last round reached maxiter before
+                  converging; the plan meets every constraint, so it is used, possibly suboptimal) |
                   "constraint_violation" (plan violates a bound by more than violation_tol) |
                   "failed" (other SLSQP exit); prefixed "infeasible_start:" when the measured
                   state already has a pair closer than 2 rho - violation_tol: that pair's rows are
                   relaxed to ||p_i - p_j|| >= min(2 rho, d_now + recover_speed t_k) (listed in
                   relaxed_pairs);
+          status_message: the status in words (what SLSQP reported, what was returned and why);
           iterations (SLSQP, summed over rounds), solve_ms (wall), solve_cpu_ms (process CPU),
           min_distance (m, over the plan's steps 1..N), max_violation (m or m/s, all pairs, steps,
           bounds), x_plan (N+1, R, 6), u_plan (N, R, 3), v_body_next (R, 3) body-frame velocity
@@ -145,12 +149,12 @@ class CentroidMPC(CondensedOCP):
         z, res, rows, iters, rounds = self._solve_lazily(self._warm_start(states), p)
         self._prev, u_plan, x_plan = self._plan(states, z, Dy)     # the plan warm-starts the next solve
         viol, dist_min = self.check_plan(x_plan, min_dist=need.T)
-        status, use_fallback = self._verdict(z, res, viol, relaxed)
+        status, use_fallback, message = self._verdict(z, res, viol, rounds, relaxed)
         u0 = u_plan[0].copy()
         if use_fallback:
             u0 = -states[:, 3:] / self.dt          # stop every robot now: v_1 = 0, p_1 = p_0
             self._prev = None                      # next solve starts cold from "stop"
-        info = dict(fallback=bool(use_fallback), status=status, iterations=iters,
+        info = dict(fallback=bool(use_fallback), status=status, status_message=message, iterations=iters,
                     solve_ms=1e3 * (time.perf_counter() - t0), solve_cpu_ms=1e3 * (time.process_time() - c0),
                     min_distance=float(dist_min), max_violation=float(viol), x_plan=x_plan, u_plan=u_plan,
                     v_body_next=body_velocity(x_plan[1]), objective=float(res.fun),
@@ -314,9 +318,9 @@ class CentroidMPC(CondensedOCP):
         u_plan = D.transpose(2, 0, 1) / self.dt
         return D, u_plan, self.rollout(states, u_plan)
 
-    def _verdict(self, z, res, viol, relaxed):
-        """info["status"] (see :meth:`solve`; our own check of the plan first, then SLSQP's exit)
-        and whether u falls back to the stop command."""
+    def _verdict(self, z, res, viol, rounds, relaxed):
+        """info["status"] (see :meth:`solve`; our own check of the plan first, then SLSQP's exit),
+        whether u falls back to the stop command, and info["status_message"], the same in words."""
         finite = bool(np.all(np.isfinite(z)))
         if not finite:
             status = "failed"
@@ -325,9 +329,30 @@ class CentroidMPC(CondensedOCP):
         else:
             status = {0: "optimal", 9: "iteration_limit"}.get(int(res.status), "failed")
         fallback = self.fallback == "stop" and (status == "constraint_violation" or not finite)
+        slsqp = f"SLSQP exit {int(res.status)} ({res.message})"
+        returned = ("the stop command u = -v/dt is returned instead" if fallback else
+                    "its first input is returned anyway (fallback='none')")
+        if not finite:
+            message = f"{slsqp}: the variables are not finite; {returned}"
+        elif status == "constraint_violation":
+            message = (f"{slsqp}, but the plan violates a constraint by {viol:.3g} (m, m/s or rad/s) > "
+                       f"violation_tol={self.violation_tol:g}; {returned}")
+        elif status == "optimal":
+            message = f"{slsqp}: converged; the plan meets every constraint (max violation {viol:.2g})"
+        elif status == "iteration_limit":
+            message = (f"{slsqp}: the last of {rounds} SLSQP round(s) stopped at maxiter={self.maxiter} "
+                       f"iterations before the objective converged to ftol={self.ftol:g}. The plan meets every "
+                       f"constraint (max violation {viol:.2g} <= violation_tol={self.violation_tol:g}), so it "
+                       "is used: safe, possibly suboptimal. Warm-started solves usually converge a few steps "
+                       "later; a larger maxiter trades solve time for optimality")
+        else:
+            message = (f"{slsqp}: not converged, but the plan meets every constraint (max violation "
+                       f"{viol:.2g}), so it is used")
         if relaxed:
             status = "infeasible_start:" + status
-        return status, fallback
+            message = (f"the measured state has pairs {relaxed} closer than 2 rho = {2 * self.rho:g} m; their "
+                       f"rows ask for ||p_i - p_j|| >= min(2 rho, d_now + {self.recover_speed:g} m/s t). {message}")
+        return status, fallback, message
 
     # ---- the plan, checked against every row
     def rollout(self, states, u_plan):

@@ -348,3 +348,32 @@ def test_paper_formulation_accepts_the_values_it_sets_and_other_options():
     with pytest.raises(ValueError, match="not both"):
         CentroidMPC(2, MPCConfig(), paper_formulation=True)
 
+
+def test_iteration_limit_is_explained_in_the_status_message():
+    # One SLSQP iteration per round cannot converge from the cold start: exit status 9.
+    states, goal = spawn(2, 0)
+    u, info = CentroidMPC(2, maxiter=1).solve(states, goal)
+    assert info["slsqp_status"] == 9 and info["status"] == "iteration_limit" and not info["fallback"]
+    msg = info["status_message"]
+    assert "exit 9" in msg and "maxiter=1" in msg and "meets every constraint" in msg
+    np.testing.assert_array_equal(u, info["u_plan"][0])       # the capped but feasible plan is used
+    _, ok = CentroidMPC(2).solve(states, goal)
+    assert ok["status"] == "optimal" and "converged" in ok["status_message"]
+
+
+def test_rejected_plan_and_relaxed_pairs_are_explained(monkeypatch):
+    ctrl = CentroidMPC(2, max_rounds=1)
+    bad = np.zeros(ctrl.R * ctrl.d * ctrl.B)
+    bad[0] = 3.0                                   # too fast, and into robot 1
+
+    class Res:
+        x, nit, status, message, fun = bad, 30, 9, "Iteration limit reached", 0.0
+
+    monkeypatch.setattr(ctrl, "_slsqp", lambda z0, p, rows, maxiter: (bad.copy(), Res))
+    st = np.zeros((2, 6))
+    st[1, 0] = 1.2                                 # already closer than 1.6 m
+    _, info = ctrl.solve(st, np.zeros(2))
+    assert info["status"] == "infeasible_start:constraint_violation" and info["fallback"]
+    msg = info["status_message"]
+    assert "pairs [(0, 1)] closer than 2 rho" in msg and "exit 9" in msg
+    assert "violates a constraint" in msg and "stop command" in msg
