@@ -33,7 +33,7 @@ def _stats(xs):
 def mpc_report(robots, seeds, margins, command, hold_s, time_limit_s):
     """MPC and P-controller episodes on the pymunk centroid task: metrics mean +- std over seeds."""
     import sim
-    from sim.mpc_driver import CentroidPController, run_episode, run_mpc_episode
+    from multientity.mpc_driver import CentroidPController, run_episode, run_mpc_episode
     keys = ("success", "tracking_error_m", "settling_time_s", "centroid_travel_m", "min_distance_m",
             "collisions")
     print(f"centroid task, seeds 0..{seeds - 1}, episode ends {hold_s} s after settling "

@@ -8,7 +8,7 @@ the same 10 Hz decision rate.
 For each robot count and trial k (the env's ``reset(seed + k)``: both
 controllers start from the same spawn) it runs the RL policy
 (``checkpoints/centroid_gee.npz``, GEE over neighbours, trained on 1–6
-cuboids, so 10 is zero-shot) and the MPC (``sim.mpc_driver.MPCController``:
+cuboids, so 10 is zero-shot) and the MPC (``multientity.mpc_driver.MPCController``:
 the paper's OCP with ``rho + rho_margin``), and reports mean ± std of:
 
 - tracking error (m): mean centroid error over the last second of the episode,
@@ -71,7 +71,7 @@ def _fmt(values, fmt):
 def run(args) -> int:
     import sim
     from rl import load_policy
-    from sim.mpc_driver import MPCController, run_episode
+    from multientity.mpc_driver import MPCController, run_episode
 
     if args.trials < 1 or any(r < 1 for r in args.robots):
         raise ValueError("--trials and --robots must be >= 1")
@@ -176,8 +176,8 @@ def run(args) -> int:
         L += ["", "![compute vs robots](centroid/compute_vs_robots.png)", ""]
     if not args.no_gif and 4 in args.robots:
         L += ["GIFs (R = 4, trial 0): ![RL](centroid/rl_R4_trial0.gif) ![MPC](centroid/mpc_R4_trial0.gif)", ""]
-    L += ["The MPC plans with rho + 0.1 m (`sim/mpc_driver.py`, `rho_margin`): with the paper's rho the closed "
-          "loop through the force-limited pymunk tracking overshoots the 1.6 m limit "
+    L += ["The MPC plans with rho + 0.1 m (`multientity/mpc_driver.py`, `rho_margin`): with the paper's rho the "
+          "closed loop through the force-limited pymunk tracking overshoots the 1.6 m limit "
           "(`python benchmarks/bench_sim.py --mpc --rho-margin 0 0.1`).", "",
           f"_Generated in {time.perf_counter() - t_start:.0f} s._", ""]
     tmp = media / "results.json.tmp"

@@ -1,12 +1,12 @@
-"""Centroid control (paper §IV-D, DESIGN.md §6 row "centroid"): bring the team's centroid to a goal.
+"""Centroid control (paper §IV-D): bring the team's centroid to a goal.
 
 R cuboids -- the navigation robot (0.8 m x 0.5 m, 50 kg, force-limited
 control-body tracking, :mod:`sim.world`) -- must move so that the *centroid*
 of their centres reaches a goal point and stays there, while every pair of
 robot centres stays at least ``min_distance`` = 1.6 m apart (the MPC's
 ``2 rho``). This is the task on which the paper compares its RL policy with a
-centralized MPC (:mod:`sim.mpc_driver` drives the same bodies with
-:class:`mpc.CentroidMPC`).
+centralized MPC (:mod:`multientity.mpc_driver` drives the same bodies
+with :class:`mpc.CentroidMPC`; ``sim`` itself imports nothing of ``mpc``).
 
 Spawn. The goal is the world origin (every observation is relative, so its
 place does not matter). The robots are placed at random in a disk of radius

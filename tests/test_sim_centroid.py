@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 import sim
+from mpc import CentroidMPC
+from multientity.mpc_driver import CentroidPController, MPCController, arc_command, run_episode, run_mpc_episode
 from sim.centroid import DEFAULT_SCALES, reward_terms
-from sim.mpc_driver import CentroidPController, MPCController, run_episode, run_mpc_episode
 from sim.world import CMD_HIGH, world_to_body
 
 
@@ -292,7 +293,6 @@ def test_mpc_controller_options_and_errors():
     assert c.ctrl.N == 30 and c.ctrl.dt == pytest.approx(1 / 30) and c.ctrl.rho == pytest.approx(0.9)
     with pytest.raises(ValueError, match="command"):
         MPCController(env, command="max")
-    from mpc import CentroidMPC
     with pytest.raises(ValueError, match="3 robots"):
         MPCController(env, CentroidMPC(3)).act()
     with pytest.raises(ValueError, match="control period"):
@@ -302,7 +302,6 @@ def test_mpc_controller_options_and_errors():
 def test_arc_command_lands_on_the_planned_pose():
     # Integrate the held body-frame command finely (unicycle kinematics) and
     # check it ends where the plan said, also when turning at the yaw limit.
-    from sim.mpc_driver import arc_command
     rng = np.random.default_rng(0)
     p0, yaw0 = rng.uniform(-5, 5, (4, 2)), rng.uniform(-np.pi, np.pi, 4)
     T = 0.1

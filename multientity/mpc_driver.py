@@ -1,5 +1,8 @@
 """Controllers for the pymunk centroid task (:mod:`sim.centroid`) and one episode runner for all of them.
 
+Glue between :mod:`sim` and :mod:`mpc`, so it lives here at the edge: ``sim`` and ``mpc`` import
+nothing of each other.
+
 Every controller has ``act(obs) -> (A, 3)`` body-frame velocity commands
 (vx m/s, vy m/s, yaw_rate rad/s) and ``reset()``. They all go through
 ``env.step``: the same pymunk bodies, the same force-limited control-body
@@ -44,7 +47,7 @@ The MPC reads the true world state (privileged, like a centralized planner
 that receives every robot's state through the hub); the P-controller and an
 RL policy use only the observation.
 
-    from sim.mpc_driver import MPCController, run_mpc_episode
+    from multientity.mpc_driver import MPCController, run_mpc_episode
     env = sim.make("centroid", n_robots=2, seed=0, settle_hold_s=1.0)
     log = run_mpc_episode(env, MPCController(env), seed=0)
     log["success"], log["settling_time_s"], log["solve_ms"].mean()
@@ -56,7 +59,9 @@ import time
 
 import numpy as np
 
-from .world import CMD_HIGH, CMD_LOW
+from mpc import CentroidMPC, MPCConfig, body_velocity
+from sim.centroid import pair_sq_distances
+from sim.world import CMD_HIGH, CMD_LOW
 
 COMMANDS = ("mean", "next", "end")
 DEFAULT_RHO_MARGIN = 0.1          # m added to the MPC's rho when the controller builds it
@@ -115,7 +120,9 @@ class MPCController:
     """:class:`mpc.CentroidMPC` driving the pymunk robots of ``env`` (see the module docstring).
 
     ``ctrl``: a CentroidMPC for ``env.n_agents`` robots, or None to build one
-    per episode from ``mpc_options`` (the paper's parameters by default).
+    per episode from ``mpc_options``, keyword options of CentroidMPC (fields of
+    :class:`mpc.MPCConfig`; the paper's parameters by default), with ``rho``
+    raised by ``rho_margin`` m.
     ``command`` in :data:`COMMANDS`. After each :meth:`act`: ``last_info`` (the
     MPC's info dict) and ``last_solve_ms``.
     """
@@ -136,9 +143,8 @@ class MPCController:
     def _controller(self):
         R = self.env.n_agents
         if self.ctrl is None or (self._own and self.ctrl.R != R):
-            from mpc import CentroidMPC
             opts = dict(self.mpc_options)
-            opts["rho"] = opts.get("rho", 0.8) + self.rho_margin
+            opts["rho"] = opts.get("rho", MPCConfig.rho) + self.rho_margin
             self.ctrl = CentroidMPC(R, **opts)
         if self.ctrl.R != R:
             raise ValueError(f"ctrl is a CentroidMPC for {self.ctrl.R} robots, the env has {R}")
@@ -171,7 +177,6 @@ class MPCController:
         if self.command == "next":
             cmd = info["v_body_next"].copy()
         elif self.command == "end":
-            from mpc import body_velocity
             cmd = body_velocity(xp[K])
         else:
             cmd = arc_command(xp[0, :, :2], x0[:, 2], xp[K, :, :2], x0[:, 2] + (xp[K, :, 2] - xp[0, :, 2]),
@@ -196,7 +201,6 @@ def run_episode(controller, env, seed=None, reset=True, max_steps=None, progress
     metrics (:meth:`CentroidEnv.episode_metrics`: success, tracking_error_m,
     settling_time_s, centroid_travel_m, min_distance_m, collisions, ...).
     """
-    from .centroid import pair_sq_distances
     obs = env.reset(seed=seed) if reset else env._obs()
     if hasattr(controller, "reset"):
         controller.reset()
