@@ -69,26 +69,53 @@ def _fmt(values, fmt):
 
 
 def run(args) -> int:
+    # Imported here, not at the top: `multientity --help` imports every subcommand module, and
+    # these and rl (pymunk, scipy) would make it ~2 s slower.
     import sim
-    from rl import load_policy
     from multientity.mpc_driver import MPCController, run_episode
 
     if args.trials < 1 or any(r < 1 for r in args.robots):
         raise ValueError("--trials and --robots must be >= 1")
-    ckpt = pathlib.Path(args.checkpoint)
-    policy = load_policy(ckpt)
-    extra = policy.spec.get("extra", {})
-    if extra.get("task") != "centroid":
-        raise ValueError(f"{ckpt}: a policy for task {extra.get('task')!r}; compare-mpc needs a centroid policy")
-    env_opts = {k: v for k, v in extra.get("env_options", {}).items() if k != "n_robots"}
+    policy, env_opts = _centroid_policy(pathlib.Path(args.checkpoint))
     out = pathlib.Path(args.out)
     media = out / "centroid"
     media.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
 
-    def make_env(R, record=False):
-        return sim.make("centroid", n_robots=R, time_limit_s=args.time_limit, record=record, **env_opts)
+    def episode(name, R, seed, record=False, max_steps=None):
+        """One episode of controller ``name`` ("rl" or "mpc") with R robots -> (env, log)."""
+        env = sim.make("centroid", n_robots=R, time_limit_s=args.time_limit, record=record, **env_opts)
+        ctrl = policy if name == "rl" else MPCController(env)
+        return env, run_episode(ctrl, env, seed=seed, max_steps=max_steps)
 
+    rows, trials = _run_trials(args, episode, media, t_start)
+    scaling = _time_scaling(args, episode)
+    if scaling:
+        _plot_scaling(scaling, media)
+    L = _report(args, rows, scaling, t_start)
+    _write_atomic(media / "results.json", json.dumps(
+        {"trials": trials, "scaling_ms": {str(k): v for k, v in scaling.items()},
+         "settings": {k: v for k, v in vars(args).items() if not k.startswith("_")}}, indent=1))
+    _write_atomic(out / "centroid.md", "\n".join(L))
+    print("\n".join(L[6:6 + 4 * len(args.robots) + 2]))
+    print(f"outputs in {out}/ (centroid.md, centroid/)")
+    return 0
+
+
+def _centroid_policy(ckpt):
+    """The policy of checkpoint ``ckpt`` and its env options (without n_robots); it must be a
+    centroid policy."""
+    from rl import load_policy                            # scipy: see run
+    policy = load_policy(ckpt)
+    extra = policy.spec.get("extra", {})
+    if extra.get("task") != "centroid":
+        raise ValueError(f"{ckpt}: a policy for task {extra.get('task')!r}; compare-mpc needs a centroid policy")
+    return policy, {k: v for k, v in extra.get("env_options", {}).items() if k != "n_robots"}
+
+
+def _run_trials(args, episode, media, t_start):
+    """RL and MPC over ``args.trials`` seeded episodes per robot count (GIFs of R = 4, trial 0).
+    Returns rows {(name, R): {metric: [per trial]}} and the same keyed "name_R" for the JSON."""
     rows, trials = {}, {}
     n_runs = len(args.robots) * args.trials * 2
     done = 0
@@ -96,9 +123,7 @@ def run(args) -> int:
         for name in ("rl", "mpc"):
             logs = []
             for k in range(args.trials):
-                env = make_env(R, record=(k == 0 and R == 4 and not args.no_gif))
-                ctrl = policy if name == "rl" else MPCController(env)
-                log = run_episode(ctrl, env, seed=args.seed + k)
+                env, log = episode(name, R, args.seed + k, record=(k == 0 and R == 4 and not args.no_gif))
                 log["compute_ms"] = _ms(log)
                 logs.append(log)
                 if env.record:
@@ -113,37 +138,46 @@ def run(args) -> int:
             rows[(name, R)]["success"] = [bool(lg["success"]) for lg in logs]
             rows[(name, R)]["min_distance_m"] = [float(lg["min_distance_m"]) for lg in logs]
             trials[f"{name}_R{R}"] = rows[(name, R)]
+    return rows, trials
 
+
+def _time_scaling(args, episode):
+    """Compute per decision vs R: {R: {name: (median ms, 90th percentile ms)}} over the first
+    ``args.scaling_steps`` decisions of trial 0's spawn."""
     scaling = {}
     for R in args.scaling:
         scaling[R] = {}
         for name in ("rl", "mpc"):
-            env = make_env(R)
-            ctrl = policy if name == "rl" else MPCController(env)
-            log = run_episode(ctrl, env, seed=args.seed, max_steps=args.scaling_steps)
+            _, log = episode(name, R, args.seed, max_steps=args.scaling_steps)
             scaling[R][name] = (float(np.median(log["solve_ms"])), float(np.percentile(log["solve_ms"], 90)))
         print(f"  compute vs R: R={R:2d}  RL {scaling[R]['rl'][0]:.2f} ms  MPC {scaling[R]['mpc'][0]:.1f} ms",
               flush=True)
-    if scaling:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        Rs = sorted(scaling)
-        for name, label in (("rl", "RL policy (GEE), batched forward"), ("mpc", "MPC (SLSQP)")):
-            med = [scaling[R][name][0] for R in Rs]
-            p90 = [scaling[R][name][1] for R in Rs]
-            ax.errorbar(Rs, med, yerr=[np.zeros(len(Rs)), np.subtract(p90, med)], marker="o", label=label,
-                        capsize=3)
-        ax.set(xlabel="robots R", ylabel="compute per control step (ms)", yscale="log",
-               title="median (bar: 90th percentile)")
-        ax.legend()
-        fig.tight_layout()
-        tmp = media / "compute_vs_robots.tmp.png"
-        fig.savefig(tmp, dpi=90)
-        os.replace(tmp, media / "compute_vs_robots.png")
+    return scaling
 
-    # ---- report ----
+
+def _plot_scaling(scaling, media):
+    """media/compute_vs_robots.png: median compute per step vs R, bars to the 90th percentile."""
+    import matplotlib                                     # optional and heavy: only when plotting
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    Rs = sorted(scaling)
+    for name, label in (("rl", "RL policy (GEE), batched forward"), ("mpc", "MPC (SLSQP)")):
+        med = [scaling[R][name][0] for R in Rs]
+        p90 = [scaling[R][name][1] for R in Rs]
+        ax.errorbar(Rs, med, yerr=[np.zeros(len(Rs)), np.subtract(p90, med)], marker="o", label=label,
+                    capsize=3)
+    ax.set(xlabel="robots R", ylabel="compute per control step (ms)", yscale="log",
+           title="median (bar: 90th percentile)")
+    ax.legend()
+    fig.tight_layout()
+    tmp = media / "compute_vs_robots.tmp.png"
+    fig.savefig(tmp, dpi=90)
+    os.replace(tmp, media / "compute_vs_robots.png")
+
+
+def _report(args, rows, scaling, t_start):
+    """The lines of reports/centroid.md."""
     L = ["# Centroid control: RL vs MPC", "",
          "Written by `multientity compare-mpc` from `checkpoints/centroid_gee.npz`; rerun it to regenerate every "
          f"number. {args.trials} seeded trials per row (trial k = `reset(seed={args.seed} + k)`, the same spawn for "
@@ -156,15 +190,7 @@ def run(args) -> int:
          "|---|---|---|" + "---|" * len(METRICS) + "---|"]
     for R in args.robots:
         for name in ("rl", "mpc"):
-            r = rows[(name, R)]
-            L.append(f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if name == 'rl' and R > 6 else ''}"
-                     f" | {sum(r['success'])}/{len(r['success'])} | "
-                     + " | ".join(_fmt(r[m], f) for m, _, f in METRICS)
-                     + f" | {min(r['min_distance_m']):.3f} |")
-            paper = PAPER.get((name, R))
-            if paper:
-                L.append(f"| paper: {'RL' if name == 'rl' else 'MPC'} | {R} | — | "
-                         + " | ".join(f"{f % mu} ± {f % sd}" for (mu, sd), (_, _, f) in zip(paper, METRICS)) + " | — |")
+            L += _table_rows(name, R, rows[(name, R)])
     L += ["", "Success: centroid within 0.1 m at the end and no pair ever closer than 1.6 m (robot centres).", ""]
     if scaling:
         L += ["## Compute per control step vs number of robots", "",
@@ -180,14 +206,24 @@ def run(args) -> int:
           "closed loop through the force-limited pymunk tracking overshoots the 1.6 m limit "
           "(`python benchmarks/bench_sim.py --mpc --rho-margin 0 0.1`).", "",
           f"_Generated in {time.perf_counter() - t_start:.0f} s._", ""]
-    tmp = media / "results.json.tmp"
-    tmp.write_text(json.dumps({"trials": trials, "scaling_ms": {str(k): v for k, v in scaling.items()},
-                               "settings": {k: v for k, v in vars(args).items() if not k.startswith("_")}},
-                              indent=1))
-    os.replace(tmp, media / "results.json")
-    tmp = out / "centroid.md.tmp"
-    tmp.write_text("\n".join(L))
-    os.replace(tmp, out / "centroid.md")
-    print("\n".join(L[6:6 + 4 * len(args.robots) + 2]))
-    print(f"outputs in {out}/ (centroid.md, centroid/)")
-    return 0
+    return L
+
+
+def _table_rows(name, R, r):
+    """The table row of controller ``name`` at R robots, and the paper's row below it if it has one."""
+    out = [f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if name == 'rl' and R > 6 else ''}"
+           f" | {sum(r['success'])}/{len(r['success'])} | "
+           + " | ".join(_fmt(r[m], f) for m, _, f in METRICS)
+           + f" | {min(r['min_distance_m']):.3f} |"]
+    paper = PAPER.get((name, R))
+    if paper:
+        out.append(f"| paper: {'RL' if name == 'rl' else 'MPC'} | {R} | — | "
+                   + " | ".join(f"{f % mu} ± {f % sd}" for (mu, sd), (_, _, f) in zip(paper, METRICS)) + " | — |")
+    return out
+
+
+def _write_atomic(path, text):
+    """Write ``text`` to ``path`` through a temporary file in the same folder."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
