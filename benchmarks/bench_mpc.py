@@ -22,7 +22,7 @@ Configs:
          step (only preconditioning and warm start added), maxiter 100.
   noprecond  fast without the Hessian preconditioning (shows what it buys).
 
-Goal (issue 6): <= 20 ms at R = 4 and <= 200 ms at R = 10 with the constraints
+Goal: <= 20 ms at R = 4 and <= 200 ms at R = 10 with the constraints
 held. Paper (C++, Ungar): 9.61 +- 0.29 ms at R = 4, 91.03 +- 5.52 ms at R = 10.
 The machine is shared: timings are noisy (the load average is printed).
 """
@@ -37,6 +37,10 @@ import time
 
 import numpy as np
 
+from mpc import CentroidMPC
+from mpc.blas_threads import blas_threads
+from mpc.closed_loop import run_closed_loop, spawn
+
 PAPER_MS = {4: (9.61, 0.29), 10: (91.03, 5.52)}
 PAPER_TABLE = {4: dict(err=(0.0070, 0.0030), settle=(5.35, 0.92), travel=(10.38, 1.90)),
                10: dict(err=(0.0044, 0.0020), settle=(5.90, 1.35), travel=(11.18, 2.44))}
@@ -45,8 +49,6 @@ CONFIGS = {"fast": {}, "exact": {"yaw_mode": "exact"}, "paper": {"paper_formulat
 
 
 def run_trial(R, seed, duration_s, options):
-    from mpc import CentroidMPC
-    from mpc.closed_loop import run_closed_loop, spawn
     states, goal = spawn(R, seed)
     ctrl = CentroidMPC(R, **options)
     log = run_closed_loop(ctrl, states, goal, duration_s=duration_s)
@@ -80,7 +82,6 @@ def summarise(logs, R):
 
 
 def main(argv=None):
-    from mpc.blas_threads import blas_threads
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robots", type=int, nargs="+", default=[2, 4, 6, 8, 10])
     p.add_argument("--trials", type=int, default=3)
