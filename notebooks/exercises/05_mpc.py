@@ -49,6 +49,7 @@ from gee import rel_error
 from mpc import CentroidMPC, block_matrix, prediction_matrices, step
 from mpc.blas_threads import blas_threads
 from mpc.closed_loop import run_closed_loop, spawn
+from mpc.condensed import Problem
 
 CI = os.environ.get("MULTIENTITY_CI") == "1"
 OUT = tempfile.mkdtemp(prefix="multientity_nb05_") if CI else "."
@@ -178,9 +179,10 @@ J_fd = np.stack([(rows(z + h * e) - rows(z - h * e)) / (2 * h) for e in np.eye(z
 err = rel_error(J, J_fd)
 print(f"collision-row Jacobian vs centred differences: rel. error {err:.2e}")
 assert err < 1e-6
-# the package's stacked Jacobian holds the same rows (pair (0, 2) is the second of (0,1), (0,2), (1,2))
-p = dict(goal=np.zeros(2), q0=states[:, :2], v0=states[:, 3:5], q_ref=states[:, :3], pairs=ctrl.pairs_all,
-         dmin2=np.full((3, N), 4 * ctrl.rho ** 2), f_const=0.0, yaw=np.zeros((R, N)))
+# the package's stacked Jacobian holds the same rows (pair (0, 2) is the second of (0,1), (0,2), (1,2));
+# `Problem` (mpc/condensed.py) lists the data of one solve, with shapes and units
+p = Problem(goal=np.zeros(2), q0=states[:, :2], v0=states[:, 3:5], q_ref=states[:, :3], pairs=ctrl.pairs_all,
+            dmin2=np.full((3, N), 4 * ctrl.rho ** 2), f_const=0.0, yaw=np.zeros((R, N)))
 sel = ctrl._select_rows(z, p, np.inf)
 g_all, J_all = ctrl._constraints(z, p, sel, jac=True)
 mine = (sel["cp"] == 1)
@@ -256,3 +258,5 @@ print("figure written to", os.path.join(OUT, "05_mpc_closed_loop.png"))
 # * `CentroidMPC(R, paper_formulation=True)`: the paper's problem as written
 #   (no blocking, every row) — count `info["n_vars"]`, `info["n_cons"]`.
 # * `CentroidMPC(R, precondition=False)`: watch `info["iterations"]` grow.
+# * Every option is a field of `mpc.MPCConfig` (units in its comments);
+#   `CentroidMPC(R, maxiter=1)` hits SLSQP's iteration cap: read `info["status_message"]`.
