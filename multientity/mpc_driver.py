@@ -121,8 +121,8 @@ class MPCController:
 
     ``ctrl``: a CentroidMPC for ``env.n_agents`` robots, or None to build one
     per episode from ``mpc_options``, keyword options of CentroidMPC (fields of
-    :class:`mpc.MPCConfig`; the paper's parameters by default), with ``rho``
-    raised by ``rho_margin`` m.
+    :class:`mpc.MPCConfig`, or ``config=MPCConfig(...)``; the paper's parameters
+    by default), with ``rho`` raised by ``rho_margin`` m.
     ``command`` in :data:`COMMANDS`. After each :meth:`act`: ``last_info`` (the
     MPC's info dict) and ``last_solve_ms``.
     """
@@ -144,7 +144,8 @@ class MPCController:
         R = self.env.n_agents
         if self.ctrl is None or (self._own and self.ctrl.R != R):
             opts = dict(self.mpc_options)
-            opts["rho"] = opts.get("rho", MPCConfig.rho) + self.rho_margin
+            base = opts["config"].rho if opts.get("config") is not None else MPCConfig.rho
+            opts["rho"] = opts.get("rho", base) + self.rho_margin
             self.ctrl = CentroidMPC(R, **opts)
         if self.ctrl.R != R:
             raise ValueError(f"ctrl is a CentroidMPC for {self.ctrl.R} robots, the env has {R}")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import sim
-from mpc import CentroidMPC
+from mpc import CentroidMPC, MPCConfig
 from multientity.mpc_driver import CentroidPController, MPCController, arc_command, run_episode, run_mpc_episode
 from sim.centroid import DEFAULT_SCALES, reward_terms
 from sim.world import CMD_HIGH, world_to_body
@@ -297,6 +297,9 @@ def test_mpc_controller_options_and_errors():
         MPCController(env, CentroidMPC(3)).act()
     with pytest.raises(ValueError, match="control period"):
         MPCController(env, dt=0.04).act()
+    mine = MPCController(env, config=MPCConfig(rho=1.0, maxiter=20))     # rho_margin on top of the config's rho
+    mine.act()
+    assert mine.ctrl.rho == pytest.approx(1.1) and mine.ctrl.maxiter == 20
 
 
 def test_arc_command_lands_on_the_planned_pose():
