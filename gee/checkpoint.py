@@ -101,8 +101,10 @@ def load_checkpoint(path) -> tuple[dict[str, np.ndarray], dict, dict[str, np.nda
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
-        raise CheckpointError(f"{path}: not a readable checkpoint (truncated or corrupted?): {err}") from None
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError):
+        # (numpy's own message for a text file suggests allow_pickle=True: never for a checkpoint)
+        raise CheckpointError(f"{path}: not a readable .npz checkpoint (truncated, corrupted or another "
+                              "kind of file)") from None
     if "__spec__" not in arrays:
         raise CheckpointError(f"{path}: no '__spec__' entry, so not a multientity checkpoint")
     try:

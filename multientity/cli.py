@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Multi-robot RL with permutation-invariant Global Entity Encoders "
                     "(pure-NumPy reference implementation).")
     parser.add_argument("--version", action="version", version=f"multientity {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show Python tracebacks for errors (also MULTIENTITY_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, modname in available_subcommands().items():
         module = importlib.import_module(modname)
@@ -61,13 +63,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What a user can get wrong (a bad option value, a missing, corrupted or foreign
+# file, a folder that cannot be written) raises one of these with a message that
+# names the problem; the command line shows the message, not a traceback. Anything
+# else is a bug and keeps its traceback.
+USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
+
+
+def check_writable_folder(path, name="--out") -> None:
+    """Create ``path`` (a folder) if needed and prove a file can be written in it; ValueError otherwise."""
+    import tempfile
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        raise ValueError(f"{name} {os.fspath(path)!r} is not a writable folder: {err.strerror or err}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run a subcommand; user errors -> one line ``multientity <cmd>: error: ...`` and exit 2.
+
+    ``--debug`` (before the command) or ``MULTIENTITY_DEBUG=1`` shows the
+    traceback instead. Ctrl-C ends with one line (exit 130); a command may add
+    what it saved by defining ``interrupted(args) -> str``.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 0
-    return int(args._run(args) or 0)
+    debug = args.debug or os.environ.get("MULTIENTITY_DEBUG", "") not in ("", "0")
+    try:
+        out = getattr(args, "out", None)
+        if out:                   # before any long work: the results must have somewhere to go
+            check_writable_folder(os.path.dirname(os.path.abspath(out)) if os.path.splitext(out)[1] else out)
+        return int(args._run(args) or 0)
+    except USER_ERRORS as err:
+        if debug:
+            raise
+        print(f"multientity {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        module = importlib.import_module(SUBCOMMANDS[args.command])
+        extra = getattr(module, "interrupted", None)
+        note = extra(args) if extra is not None else ""
+        print(f"\nmultientity {args.command}: interrupted" + (f"; {note}" if note else ""), file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -91,7 +91,9 @@ def add_arguments(parser):
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoint-every", type=int, default=10)
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out (its run.json supplies every option not given here)")
+    parser.add_argument("--overwrite", action="store_true", help="start afresh even if --out holds a run")
 
 
 def env_options_from_args(args) -> dict:
@@ -138,17 +140,85 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     return validate
 
 
+# Options that define a run: on --resume they come from its run.json, and giving a
+# different value is an error (everything else -- iterations, minutes, checkpointing,
+# validation -- may change between the pieces of a run).
+RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "terrain", "shaping_metric",
+                "shaping_target", "reward_scale", "reward_form", "dtype", "seed") + tuple(
+    f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
+RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
+
+
+def _defaults(task):
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return vars(parser.parse_args([task]))
+
+
+def settle_resume(args, out: pathlib.Path) -> int:
+    """On --resume: take the run's options from its run.json, refuse contradicting ones, and
+    return the iteration of its checkpoint (whose later CSV rows are replayed)."""
+    from rl.policy import load_checkpoint
+    if not (out / "checkpoint.npz").is_file() or not (out / "run.json").is_file():
+        raise ValueError(f"--resume: {out} holds no run to continue (checkpoint.npz and run.json)")
+    stored = json.loads((out / "run.json").read_text())["settings"]
+    defaults = _defaults(args.task)
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)!r} (the run has {stored.get(k)!r})"
+             for k in RUN_DEFINING if k in stored and getattr(args, k, None) != defaults.get(k)
+             and getattr(args, k, None) != stored[k]]
+    if clash:
+        raise ValueError("--resume: these options contradict the run in " + f"{out}: " + "; ".join(clash))
+    for k in RUN_DEFINING:
+        if k in stored:
+            setattr(args, k, stored[k])
+    _, spec, _ = load_checkpoint(out / "checkpoint.npz")
+    return int(spec["iteration"])
+
+
+def prepare_folder(args, out: pathlib.Path) -> None:
+    """Refuse to write a new run over an existing one unless --overwrite (then remove its files)."""
+    if args.resume or not out.exists() or not any(out.iterdir()):
+        return
+    if not args.overwrite:
+        raise ValueError(f"{out} already holds files; continue it with --resume, start afresh with "
+                         f"--overwrite, or choose another --out")
+    import shutil
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+    shutil.rmtree(out / "snapshots", ignore_errors=True)
+
+
+def interrupted(args) -> str:
+    """What Ctrl-C leaves behind (printed by the CLI)."""
+    from rl.policy import load_checkpoint
+    out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    try:
+        _, spec, _ = load_checkpoint(out / "checkpoint.npz")
+    except ValueError:
+        return f"no checkpoint in {out} yet"
+    return (f"the checkpoint in {out} is at iteration {spec['iteration']}; continue with "
+            f"`multientity train {args.task} --out {out} --resume --iterations {args.iterations}`")
+
+
 def run(args) -> int:
     import numpy as np
 
     import sim
-    from rl import PPOConfig, train
+    from rl import train
 
     if args.minutes is not None and not args.minutes > 0:
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")
     if args.envs < 1 or args.steps_per_env < 1:
         raise ValueError("--envs and --steps-per-env must be >= 1")
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    prepare_folder(args, out)
+    if args.resume:
+        start = settle_resume(args, out)
+        done = sum(1 for _ in open(out / "progress.csv")) - 1 if (out / "progress.csv").is_file() else 0
+        print(f"resuming {out} from its checkpoint at iteration {start}"
+              + (f" (iterations {start + 1}-{done} of progress.csv are replayed)" if done > start else ""))
     env_options = env_options_from_args(args)
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)

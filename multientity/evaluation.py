@@ -37,7 +37,8 @@ def episode_env_kwargs(args, record: bool) -> dict:
     if getattr(args, "episodes", 1) < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     R, G = TERRAIN_DEFAULT_COUNTS.get(args.terrain, (4, 4))
-    kw = dict(n_robots=args.robots or R, n_goals=args.goals or G, terrain=args.terrain, record=record)
+    kw = dict(n_robots=R if args.robots is None else args.robots, n_goals=G if args.goals is None else args.goals,
+              terrain=args.terrain, record=record)
     if hasattr(args, "difficulty"):
         kw["difficulty"] = args.difficulty
     return kw

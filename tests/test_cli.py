@@ -38,9 +38,7 @@ def test_demo_runs_and_writes_a_gif(tmp_path, capsys):
 def test_demo_refuses_a_bad_checkpoint(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a checkpoint")
-    import pytest
-    with pytest.raises(ValueError, match="truncated or corrupted"):
-        cli.main(["demo", "--checkpoint", str(bad), "--no-gif", "--out", str(tmp_path)])
+    assert cli.main(["demo", "--checkpoint", str(bad), "--no-gif", "--out", str(tmp_path)]) == 2
 
 
 def test_eval_several_checkpoints_writes_one_csv_row_each(tmp_path, capsys):
@@ -61,7 +59,73 @@ def test_eval_several_checkpoints_writes_one_csv_row_each(tmp_path, capsys):
     assert rows[1]["train_env_options"] == "{}"
 
 
-def test_eval_refuses_a_checkpoint_of_another_task(tmp_path):
+def test_eval_refuses_a_checkpoint_of_another_task(tmp_path, capsys):
+    assert cli.main(["eval", str(ROOT / "checkpoints" / "centroid_gee.npz"), "--episodes", "1",
+                     "--out", str(tmp_path)]) == 2
+    assert "a policy for task 'centroid', not navigation" in capsys.readouterr().err
+
+
+def _error_line(capsys, argv):
+    """Run the command; it must fail with exit 2 and exactly one line on stderr, no traceback."""
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert code == 2, (argv, err)
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert err.startswith(f"multientity {argv[0]}: error: "), err
+    return err
+
+
+def test_user_errors_are_one_line_with_exit_2(tmp_path, capsys):
+    text = tmp_path / "notes.npz"
+    text.write_text("hello")
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    centroid = str(ROOT / "checkpoints" / "centroid_gee.npz")
+    gee_ckpt = str(ROOT / "checkpoints" / "navigation_gee.npz")
+    readonly = tmp_path / "ro"
+    readonly.mkdir()
+    readonly.chmod(0o500)
+    cases = [
+        (["demo", "--checkpoint", str(text), "--no-gif", "--out", str(tmp_path / "d")], "another kind of file"),
+        (["demo", "--checkpoint", str(empty), "--no-gif", "--out", str(tmp_path / "d")], "not a readable"),
+        (["render", centroid, "--out", str(tmp_path / "r")], "not navigation"),
+        (["eval", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "e")], "no such checkpoint"),
+        (["eval", gee_ckpt, "--terrain", "moon", "--episodes", "1", "--out", str(tmp_path / "e")], "terrain"),
+        (["eval", gee_ckpt, "--episodes", "0", "--out", str(tmp_path / "e")], "--episodes"),
+        (["eval", gee_ckpt, "--robots", "0", "--episodes", "1", "--out", str(tmp_path / "e")], "n_robots"),
+        (["baseline", "--goals", "0", "--episodes", "1", "--out", str(tmp_path / "b")], "n_goals"),
+        (["train", "navigation", "--minutes", "0", "--out", str(tmp_path / "t")], "--minutes"),
+        (["train", "navigation", "--envs", "0", "--out", str(tmp_path / "t")], "--envs"),
+        (["demo", "--no-gif", "--out", str(text / "sub")], "not a writable folder"),     # under a file
+    ]
+    import os
+    if os.geteuid() != 0:                      # root writes anywhere: the check cannot fail there
+        cases.append((["demo", "--no-gif", "--out", str(readonly / "sub")], "not a writable folder"))
+    for argv, needle in cases:
+        assert needle in _error_line(capsys, argv), argv
+
+
+def test_debug_shows_the_traceback(tmp_path):
     import pytest
-    with pytest.raises(ValueError, match="a policy for task 'centroid', not navigation"):
-        cli.main(["eval", str(ROOT / "checkpoints" / "centroid_gee.npz"), "--episodes", "1", "--out", str(tmp_path)])
+    with pytest.raises(ValueError, match="--episodes"):
+        cli.main(["--debug", "eval", str(ROOT / "checkpoints" / "navigation_gee.npz"), "--episodes", "0",
+                  "--out", str(tmp_path)])
+
+
+def test_train_folder_guard_resume_checks_and_replay_note(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    small = ["--envs", "2", "--steps-per-env", "8", "--num-mini-batches", "2", "--num-learning-epochs", "1",
+             "--robots", "1-2", "--goals", "1", "--terrain", "open", "--out", out]
+    assert cli.main(["train", "navigation", "--iterations", "1"] + small) == 0
+    capsys.readouterr()
+    err = _error_line(capsys, ["train", "navigation", "--iterations", "1"] + small)
+    assert "already holds files" in err and "--overwrite" in err
+    err = _error_line(capsys, ["train", "navigation", "--iterations", "2", "--resume", "--encoder", "concat",
+                               "--out", out])
+    assert "--encoder 'concat' (the run has 'gee')" in err
+    assert cli.main(["train", "navigation", "--iterations", "2", "--resume", "--out", out]) == 0
+    assert "resuming" in capsys.readouterr().out
+    assert cli.main(["train", "navigation", "--iterations", "1", "--overwrite"] + small) == 0
+    err = _error_line(capsys, ["train", "navigation", "--iterations", "3", "--resume",
+                               "--out", str(tmp_path / "none")])
+    assert "holds no run" in err

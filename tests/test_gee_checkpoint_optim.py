@@ -58,7 +58,7 @@ def test_missing_truncated_corrupted_and_foreign_files(tmp_path):
     good = save_actor_critic(tmp_path / "good.npz", tiny())
     data = good.read_bytes()
     (tmp_path / "trunc.npz").write_bytes(data[: len(data) // 2])
-    with pytest.raises(CheckpointError, match="truncated or corrupted"):
+    with pytest.raises(CheckpointError, match="truncated, corrupted"):
         load_checkpoint(tmp_path / "trunc.npz")
     # flip bytes inside a stored array: the zip CRC catches it
     corrupt = bytearray(data)
@@ -67,13 +67,13 @@ def test_missing_truncated_corrupted_and_foreign_files(tmp_path):
     start = info.header_offset + 30 + len(info.filename) + len(info.extra) + 200
     corrupt[start:start + 8] = b"\xff" * 8
     (tmp_path / "corrupt.npz").write_bytes(bytes(corrupt))
-    with pytest.raises(CheckpointError, match="truncated or corrupted"):
+    with pytest.raises(CheckpointError, match="truncated, corrupted"):
         load_checkpoint(tmp_path / "corrupt.npz")
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
     with pytest.raises(CheckpointError, match="not a multientity checkpoint"):
         load_checkpoint(tmp_path / "foreign.npz")
     (tmp_path / "text.npz").write_text("hello")
-    with pytest.raises(CheckpointError, match="truncated or corrupted"):
+    with pytest.raises(CheckpointError, match="truncated, corrupted"):
         load_checkpoint(tmp_path / "text.npz")
 
 

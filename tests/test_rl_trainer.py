@@ -120,11 +120,11 @@ def test_load_policy_rejects_bad_files(tmp_path):
     data = open(s["policy"], "rb").read()
     trunc = tmp_path / "trunc.npz"
     trunc.write_bytes(data[: len(data) // 2])
-    with pytest.raises(ValueError, match="truncated or corrupted"):
+    with pytest.raises(ValueError, match="truncated, corrupted"):
         load_policy(trunc)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip file at all")
-    with pytest.raises(ValueError, match="truncated or corrupted"):
+    with pytest.raises(ValueError, match="truncated, corrupted"):
         load_policy(junk)
     with pytest.raises(ValueError, match="no such checkpoint"):
         load_policy(tmp_path / "missing.npz")
