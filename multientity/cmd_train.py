@@ -1,14 +1,17 @@
 """``multientity train TASK``: train a shared Beta-PPO policy with the GEE (or
 the concatenation ablation) on a batch of simulated environments.
 
-    # the shipped policies (checkpoints/, settings in reports/*/<encoder>_run.json). Each is the
-    # checkpoint of a longer run (reports/navigation/long_run_*: --iterations 3600, stopped at
-    # about 2620, two runs side by side) with the best success on validation episodes
-    # (reports/navigation.md); training is deterministic, so these give the same weights:
-    multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 400 --seed 0 --out runs/navigation_gee
-    multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching --iterations 1300 --seed 0 --out runs/navigation_concat
+    # the recipe of the shipped navigation policies (settings: reports/navigation/<encoder>_run.json),
+    # with the table's reward and bootstrapped time-outs as they were trained:
+    multientity train navigation --encoder gee --reward-form paper --iterations 400 --seed 0 --out runs/navigation_gee
+    multientity train navigation --encoder gee --validate-every 200 --seed 1 --out runs/nav_s1   # with validation
     multientity train centroid --encoder gee --iterations 450 --seed 0 --out runs/centroid_gee450
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
+
+The shipped checkpoints were trained by the code before the trainer sampled
+actions for live agent slots only (git history: commit 01de6db); that change
+alters the random stream, so today the same command trains a different run
+of the same recipe (every run is still reproducible from its seed).
 
 The run folder gets ``run.json`` (the command's settings), ``progress.csv``
 (one row per iteration), ``learning_curves.png``, ``checkpoint.npz`` (the
@@ -31,6 +34,7 @@ import json
 import os
 import pathlib
 
+import sim
 from rl import PPOConfig
 from sim.navigation import REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 
@@ -46,11 +50,13 @@ def parse_range(text: str):
 
 
 def add_arguments(parser):
-    parser.add_argument("task", help="navigation or centroid")
+    parser.add_argument("task", choices=[t for t, cls in sim.TASKS.items() if cls is not None],
+                        help="the task to train on")
     parser.add_argument("--encoder", choices=("gee", "concat"), default="gee")
     parser.add_argument("--out", default=None, help="run folder (default runs/<task>_<encoder>)")
-    parser.add_argument("--iterations", type=int, default=100000,
-                        help="PPO iterations at most (the --minutes budget usually ends the run first)")
+    parser.add_argument("--iterations", type=int, default=2000,
+                        help="PPO iterations at most (default %(default)s: about 5 M agent-steps in navigation "
+                             "with 16 envs x 64 steps)")
     parser.add_argument("--minutes", type=float, default=None, help="wall-time budget in minutes")
     parser.add_argument("--envs", type=int, default=16, help="parallel environments")
     parser.add_argument("--steps-per-env", type=int, default=64, help="decisions per env per iteration")
@@ -58,12 +64,13 @@ def add_arguments(parser):
                         help="robots per episode: N or MIN-MAX (default: navigation 1-4, centroid 1-6)")
     parser.add_argument("--goals", default="1-4", help="goals per episode (navigation): N or MIN-MAX")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
-    parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default=None,
+    parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default="geodesic",
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
-                             "(default: the env's, euclidean)")
-    parser.add_argument("--shaping-target", choices=SHAPING_TARGETS, default=None,
+                             "(default %(default)s, as the shipped policies)")
+    parser.add_argument("--shaping-target", choices=SHAPING_TARGETS, default="matching",
                         help="navigation progress shaping towards: each goal's nearest robot, each robot's "
-                             "nearest goal, or the greedy robot-goal matching (default: the env's, goals)")
+                             "nearest goal, or the greedy robot-goal matching (default %(default)s, as the "
+                             "shipped policies)")
     parser.add_argument("--reward-scale", action="append", default=[], metavar="TERM=SCALE",
                         help="navigation reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES lists the terms)")
@@ -203,7 +210,6 @@ def interrupted(args) -> str:
 def run(args) -> int:
     import numpy as np
 
-    import sim
     from rl import train
 
     if args.minutes is not None and not args.minutes > 0:
