@@ -61,8 +61,7 @@ def sim_only(n_envs, steps, seed):
 
 def training(n_envs, steps_per_env, iterations, seed, profile=None):
     """Agent-steps/s of ``iterations`` training iterations (env construction and reset excluded)."""
-    cfg = PPOConfig(num_steps_per_env=steps_per_env, normalize_observations=True, scale_rewards=True,
-                    bootstrap_time_outs=False)
+    cfg = PPOConfig(num_steps_per_env=steps_per_env)           # train's defaults
     venv = make_venv(n_envs, seed)
     with tempfile.TemporaryDirectory() as out:
         if profile is not None:
@@ -93,7 +92,9 @@ def main(argv=None):
     print(f"navigation, {args.envs} envs x 1-4 robots, curriculum, {args.steps_per_env} steps per env per "
           f"iteration: sim only {s_med:,.0f} agent-decisions/s, training {t_med:,.0f} agent-steps/s "
           f"(medians of {args.rounds} rounds)")
-    print(f"training / sim only: {t_med / s_med:.2f} (goal >= 0.6)")
+    ratio = t_med / s_med
+    print(f"training / sim only: {ratio:.2f}; goal >= 0.6: {'met' if ratio >= 0.6 else 'NOT met'} "
+          "(noisy shared machine; rerun to compare)")
     if args.profile:
         prof = cProfile.Profile()
         training(args.envs, args.steps_per_env, 1, args.seed, profile=prof)

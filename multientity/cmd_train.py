@@ -226,14 +226,15 @@ def run(args) -> int:
         print(f"resuming {out} from its checkpoint at iteration {start}"
               + (f" (iterations {start + 1}-{done} of progress.csv are replayed)" if done > start else ""))
     env_options = env_options_from_args(args)
+    if args.task == "navigation":
+        env_options.setdefault("reward_form", "potential")      # stored, so evaluation rebuilds the same reward
+        env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)
     cfg_kw = {"num_steps_per_env": args.steps_per_env}
     for f in dataclasses.fields(PPOConfig):
         if f.name != "num_steps_per_env" and getattr(args, f.name, None) is not None:
             cfg_kw[f.name] = getattr(args, f.name)
-    if args.task == "navigation" and "reward_gamma" not in env_options:
-        env_options["reward_gamma"] = cfg_kw.get("gamma", PPOConfig.gamma)   # the potential form's discount
     config = None if args.resume else PPOConfig(**cfg_kw)
     network = None if args.resume else {"encoder": args.encoder, "dtype": np.dtype(args.dtype).type}
     extra = {"task": args.task, "encoder": args.encoder, "env_options": env_options, "n_envs": args.envs}

@@ -72,6 +72,7 @@ def make_agent(name: str, env_kwargs: dict):
     if extra.get("task") != "navigation":
         raise ValueError(f"{name}: a policy for task {extra.get('task')!r}, not navigation")
     opts = dict(extra.get("env_options", {}))
+    opts.setdefault("reward_form", "paper")     # policies trained before the option existed had the table's
     opts.update(env_kwargs)
     env = sim.make("navigation", **opts)
     want = dict(local_dim=env.local_dim, entity_dims=dict(env.entity_dims), action_dim=env.action_dim)

@@ -13,4 +13,4 @@ from .ppo import PPO, PPOConfig
 from .policy import Policy, evaluate, load_policy
 from .trainer import TrainConfig, train
 
-__all__ = ["beta", "PPO", "PPOConfig", "train", "load_policy", "Policy", "evaluate"]
+__all__ = ["beta", "PPO", "PPOConfig", "TrainConfig", "train", "load_policy", "Policy", "evaluate"]
