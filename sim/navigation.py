@@ -49,7 +49,7 @@ pays every decision while a goal is *unreached*, ``motion`` every decision
 while robots move, and both stop when the last goal is touched and the
 episode ends. Circling 0.8-0.9 m from the last goal earns 0.3-0.36 per
 decision, which is worth more discounted return than touching it whenever
-more than ~4.5 s remain (``tests/test_sim_navigation.py`` computes it), and
+more than about 4 s remain (``tests/test_sim_navigation.py`` computes it), and
 late in long training runs return rose while success fell. The default
 ``reward_form="potential"`` keeps each term's scale and slope but removes the
 incentive:
