@@ -1,7 +1,8 @@
 """The ``multientity`` console command.
 
 Each subcommand lives in its own module ``multientity/cmd_<name>.py`` that
-defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
+defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``
+(and ``OUT_IS_FILE = True`` when its ``--out`` names a file, not a folder).
 Only subcommands whose module exists are listed, so ``multientity --help``
 shows exactly what the checkout can do.
 """
@@ -97,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = getattr(args, "out", None)
         if out:                   # before any long work: the results must have somewhere to go
-            check_writable_folder(os.path.dirname(os.path.abspath(out)) if os.path.splitext(out)[1] else out)
+            is_file = getattr(importlib.import_module(SUBCOMMANDS[args.command]), "OUT_IS_FILE", False)
+            check_writable_folder(os.path.dirname(os.path.abspath(out)) if is_file else out)
         return int(args._run(args) or 0)
     except USER_ERRORS as err:
         if debug:

@@ -24,6 +24,7 @@ import tempfile
 
 import numpy as np
 
+OUT_IS_FILE = True                      # --out names the file to write
 HELP = "compare training recipes over seeds from their validation curves (table + plot)"
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import pathlib
 
+OUT_IS_FILE = True                      # --out names the file to write
 HELP = "render one navigation episode of a policy (or the greedy baseline) as a GIF"
 
 
