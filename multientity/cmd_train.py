@@ -2,8 +2,8 @@
 the concatenation ablation) on a batch of simulated environments.
 
     # the recipe of the shipped navigation policies (settings: reports/navigation/<encoder>_run.json),
-    # with the table's reward and bootstrapped time-outs as they were trained:
-    multientity train navigation --encoder gee --reward-form paper --iterations 400 --seed 0 --out runs/navigation_gee
+    # (the table's reward, bootstrapped time-outs, no normalisation: the defaults):
+    multientity train navigation --encoder gee --iterations 400 --seed 0 --out runs/navigation_gee
     multientity train navigation --encoder gee --validate-every 200 --seed 1 --out runs/nav_s1   # with validation
     multientity train centroid --encoder gee --iterations 450 --seed 0 --out runs/centroid_gee450
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
@@ -75,8 +75,8 @@ def add_arguments(parser):
                         help="navigation reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES lists the terms)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
-                        help="navigation reward: 'potential' (the table's terms without the reward for "
-                             "lingering near unreached goals; the env's default) or 'paper' (as written)")
+                        help="navigation reward: 'paper' (the table's terms, the default) or 'potential' (the "
+                             "same terms without the reward for lingering near unreached goals)")
     parser.add_argument("--validate-every", type=int, default=0, metavar="N",
                         help="navigation: every N iterations, save a snapshot and evaluate it on "
                              "--validate-episodes cross-corridor episodes (seeds --validate-seed + k) "
@@ -227,7 +227,7 @@ def run(args) -> int:
               + (f" (iterations {start + 1}-{done} of progress.csv are replayed)" if done > start else ""))
     env_options = env_options_from_args(args)
     if args.task == "navigation":
-        env_options.setdefault("reward_form", "potential")      # stored, so evaluation rebuilds the same reward
+        env_options.setdefault("reward_form", "paper")          # stored, so evaluation rebuilds the same reward
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)

@@ -50,7 +50,7 @@ while robots move, and both stop when the last goal is touched and the
 episode ends. Circling 0.8-0.9 m from the last goal earns 0.3-0.36 per
 decision, which is worth more discounted return than touching it whenever
 more than about 4 s remain (``tests/test_sim_navigation.py`` computes it), and
-late in long training runs return rose while success fell. The default
+late in long training runs return rose while success fell.
 ``reward_form="potential"`` keeps each term's scale and slope but removes the
 incentive:
 
@@ -65,7 +65,11 @@ incentive:
 
 Every other term is already a one-off or <= 0, so with time-outs treated as
 terminal, ending an episode by success is worth more than any way of
-lingering, for any time left.
+lingering, for any time left. It is not the default: trained with it, the
+recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
+validation after 200-400 iterations where the table's form had 62-92 %,
+``reports/navigation/learner.md``), so the table's form stays the default
+until a loophole-free reward learns at least as well.
 
 Added shaping (``shaping=True``, the default; clearly labelled, set
 ``shaping=False`` for the paper's reward only), because ``exp(-d^2)`` is zero at
@@ -174,12 +178,12 @@ def greedy_matching(dist, robot_live, goal_open):
 
 
 SHAPING_TARGETS = ("goals", "nearest", "matching")
-REWARD_FORMS = ("potential", "paper")
+REWARD_FORMS = ("paper", "potential")
 
 
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
-                       robot_goal_dist=None, shaping_target="goals", reward_form="potential", gamma=0.99):
+                       robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99):
     """Team reward terms of one decision for E envs at once, padded: each term (E,).
 
     robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
@@ -256,7 +260,7 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
                  scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
-                 reward_form="potential", gamma=0.99):
+                 reward_form="paper", gamma=0.99):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
@@ -387,7 +391,7 @@ class NavigationEnv:
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
                  curriculum_level=0, shaping_metric="euclidean", shaping_target="goals",
-                 reward_form="potential", reward_gamma=0.99):
+                 reward_form="paper", reward_gamma=0.99):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":

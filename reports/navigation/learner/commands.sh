@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The learner probes of reports/navigation/learner.md (GEE navigation, the shipped policy's recipe:
+# curriculum, geodesic shaping towards the greedy matching, 16 envs x 64 steps). Each run writes
+# runs/l11/<name>/ (progress.csv, validation.csv: 50 cross-corridor episodes, seeds 5000 + k).
+set -euo pipefail
+export OPENBLAS_NUM_THREADS=1
+BASE="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 200"
+# all four changes together (stopped by hand at iteration ~355 when both seeds had stalled):
+for s in 0 1; do
+  $BASE --reward-form potential --normalize-observations --scale-rewards --no-bootstrap-time-outs \
+        --iterations 2000 --minutes 95 --seed $s --out runs/l11/gee_fixed_s$s
+done
+# one change at a time against today's recipe (the table's reward, bootstrapped time-outs), 400 iterations:
+$BASE --iterations 400 --reward-form paper --seed 1 --out runs/l11/paper_s1
+$BASE --iterations 400 --reward-form paper --seed 2 --out runs/l11/paper_s2
+$BASE --iterations 400 --reward-form potential --no-bootstrap-time-outs --seed 1 --out runs/l11/potential_s1
+$BASE --iterations 400 --reward-form potential --bootstrap-time-outs --seed 1 --out runs/l11/potboot_s1
+$BASE --iterations 400 --reward-form paper --no-bootstrap-time-outs --seed 1 --out runs/l11/paperterm_s1
+$BASE --iterations 400 --reward-form paper --bootstrap-time-outs --normalize-observations --scale-rewards \
+      --seed 1 --out runs/l11/normscale_s1
+# the table (reports/navigation/learner/recipes.md and .png):
+multientity compare-runs \
+  "table's reward, bootstrapped time-outs (today)=runs/l11/paper_s1,runs/l11/paper_s2" \
+  "potential reward, terminal time-outs=runs/l11/potential_s1" \
+  "potential reward, bootstrapped time-outs=runs/l11/potboot_s1" \
+  "table's reward, terminal time-outs=runs/l11/paperterm_s1" \
+  "table's reward + obs. normalisation + reward scaling=runs/l11/normscale_s1" \
+  "all four (potential, terminal, normalisation, scaling)=runs/l11/gee_fixed_s0,runs/l11/gee_fixed_s1" \
+  "before this change: seed 0 (code of 01de6db)=reports/navigation/gee_validation.csv" \
+  --out reports/navigation/learner/recipes.md
