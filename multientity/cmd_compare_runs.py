@@ -111,7 +111,7 @@ def plot(recipes: dict, threshold: float, png_path) -> str:
     import matplotlib
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(11, 4.8))
     for k, (label, runs) in enumerate(recipes.items()):
         for j, rows in enumerate(runs.values()):
             ax.plot([r["agent_steps"] / 1e6 for r in rows], [100 * r["success"] for r in rows], "o-",
@@ -121,7 +121,7 @@ def plot(recipes: dict, threshold: float, png_path) -> str:
     ax.set_ylabel("validation success (%)")
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)   # beside, not over
     fig.tight_layout()
     folder = os.path.dirname(os.path.abspath(png_path))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".png")

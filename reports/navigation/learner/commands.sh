@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The learner probes of reports/navigation/learner.md (GEE navigation, the shipped policy's recipe:
 # curriculum, geodesic shaping towards the greedy matching, 16 envs x 64 steps). Each run writes
-# runs/l11/<name>/ (progress.csv, validation.csv: 50 cross-corridor episodes, seeds 5000 + k).
+# runs/l11/<name>/ (each command's stdout went to runs/l11/<name>.log; progress.csv, validation.csv: 50 cross-corridor episodes, seeds 5000 + k).
 set -euo pipefail
 export OPENBLAS_NUM_THREADS=1
 BASE="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 200"
@@ -18,13 +18,18 @@ $BASE --iterations 400 --reward-form potential --bootstrap-time-outs --seed 1 --
 $BASE --iterations 400 --reward-form paper --no-bootstrap-time-outs --seed 1 --out runs/l11/paperterm_s1
 $BASE --iterations 400 --reward-form paper --bootstrap-time-outs --normalize-observations --scale-rewards \
       --seed 1 --out runs/l11/normscale_s1
-# the table (reports/navigation/learner/recipes.md and .png):
+# each run's logs are copied into the report folder, then the table (recipes.md and .png):
+for r in gee_fixed_s0 gee_fixed_s1 paper_s1 paper_s2 potential_s1 potboot_s1 paperterm_s1 normscale_s1; do
+  d=reports/navigation/learner/$r; mkdir -p $d
+  cp runs/l11/$r/{progress.csv,validation.csv,run.json} $d/; cp runs/l11/$r.log $d/train.log
+  [ -f runs/l11/$r/learning_curves.png ] && cp runs/l11/$r/learning_curves.png $d/
+done
 multientity compare-runs \
-  "table's reward, bootstrapped time-outs (today)=runs/l11/paper_s1,runs/l11/paper_s2" \
-  "potential reward, terminal time-outs=runs/l11/potential_s1" \
-  "potential reward, bootstrapped time-outs=runs/l11/potboot_s1" \
-  "table's reward, terminal time-outs=runs/l11/paperterm_s1" \
-  "table's reward + obs. normalisation + reward scaling=runs/l11/normscale_s1" \
-  "all four (potential, terminal, normalisation, scaling)=runs/l11/gee_fixed_s0,runs/l11/gee_fixed_s1" \
+  "table's reward, bootstrapped time-outs (today)=reports/navigation/learner/paper_s1,reports/navigation/learner/paper_s2" \
+  "potential reward, terminal time-outs=reports/navigation/learner/potential_s1" \
+  "potential reward, bootstrapped time-outs=reports/navigation/learner/potboot_s1" \
+  "table's reward, terminal time-outs=reports/navigation/learner/paperterm_s1" \
+  "table's reward + obs. normalisation + reward scaling=reports/navigation/learner/normscale_s1" \
+  "all four (potential, terminal, normalisation, scaling)=reports/navigation/learner/gee_fixed_s0,reports/navigation/learner/gee_fixed_s1" \
   "before this change: seed 0 (code of 01de6db)=reports/navigation/gee_validation.csv" \
   --out reports/navigation/learner/recipes.md
