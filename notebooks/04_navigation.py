@@ -75,7 +75,8 @@ summary = train(venv, OUT_DIR / "live", iterations=3 if CI else 150,
                 config=PPOConfig(num_steps_per_env=16 if CI else 64), network={"dtype": np.float32},
                 seed=0, verbose=not CI, plot=True)
 print("agent-steps:", summary["agent_steps"], " last row:",
-      {k: round(float(v), 3) for k, v in summary["last"].items() if k in ("success_rate", "return_mean")})
+      {k: round(float(v), 3) if v != "" else "no episode ended yet"
+       for k, v in summary["last"].items() if k in ("success_rate", "return_mean")})
 
 # %% [markdown]
 # ### Why the shipped policies shape progress towards a matched goal
