@@ -4,14 +4,20 @@ This is the paper's communication pipeline (appendix "gRPC communication
 framework"): a server holds a buffer of robot id -> latest message; every
 robot runs a client that *subscribes* once, then keeps *publishing* its own
 state and *fetching* the others' states, which its policy feeds to the
-neighbour encoder (the GEE). The wire format is ``comms/hub.proto``.
+neighbour encoder (the GEE). The wire format is ``comms/hub.proto``; the gRPC
+plumbing (server options, the client's stream) is ``comms/hub_transport.py``.
 
     server = HubServer("127.0.0.1:0", state_dim=7, timeout_s=1.0)
     server.start()                        # server.port is the bound port
     with HubClient(f"127.0.0.1:{server.port}", robot_id=1) as hub:   # subscribes
         hub.publish(state)                # state (state_dim,) float, any units you agree on
         others = hub.fetch()              # {robot_id: (state (state_dim,), stamp_s)}
+        others = hub.exchange(state)      # both at once: {robot_id: RobotState}
     server.stop()
+
+``exchange`` is the fast path: one message on a long-lived bidirectional
+stream per robot (``Hub.Exchange``), answered with the others' latest states,
+instead of two calls. Each message obeys every rule of a Publish below.
 
 Rules the server enforces (each broken rule is a gRPC status with a message,
 and never touches another robot's entry):
@@ -28,7 +34,10 @@ and never touches another robot's entry):
   which the GEE handles by construction (fewer rows in the neighbour mask).
 * Messages above ``max_message_bytes`` are refused by gRPC itself
   (RESOURCE_EXHAUSTED); bytes that do not parse as the request message are
-  refused before any handler runs (INTERNAL).
+  refused (INTERNAL).
+* On an Exchange stream, a refused message ends that stream with its status;
+  the client opens a new stream for its next message. At most ``max_robots``
+  streams are open at once (RESOURCE_EXHAUSTED beyond).
 
 Security: the server binds to loopback unless ``allow_remote=True``; there is
 no TLS, so a token only stops robots from writing each other's entries by
@@ -38,9 +47,8 @@ In a robot process (what a deployment loop does at every policy step)::
 
     hub = HubClient(address, robot_id=me, deadline_s=0.05)
     while running:
-        hub.publish(my_state)                       # world frame, as the team agreed
         try:
-            neighbours = hub.fetch()                # {id: (state, stamp)}
+            neighbours = hub.exchange(my_state)     # world frame, as the team agreed
         except HubUnavailable:
             neighbours = {}                         # hub down: act alone (GEE mask all False)
         action = policy.act(observation(my_state, neighbours))
@@ -49,9 +57,9 @@ Client behaviour: every call has a deadline (``deadline_s``). A call that
 cannot reach the hub raises :class:`HubUnavailable` at once instead of
 stalling the robot's control loop; once the hub answers again (same address,
 e.g. after a restart) the client notices that its id is unknown (NOT_FOUND),
-subscribes again and repeats the call, transparently. A client may be shared
-by several threads of one robot process (e.g. a publisher loop and the
-policy's fetch).
+subscribes again and repeats the call, transparently; a failed stream is
+replaced by a new one on the next exchange. A client may be shared by several
+threads of one robot process (e.g. a publisher loop and the policy's fetch).
 """
 
 from __future__ import annotations
@@ -61,24 +69,18 @@ import math
 import secrets
 import threading
 import time
-from concurrent import futures
 from typing import NamedTuple
 
 import grpc
 import numpy as np
 
 from comms import hub_pb2, hub_pb2_grpc
+from comms.hub_transport import (LOOPBACK_HOSTS, ExchangeStream, HubError, HubUnavailable,
+                                 Unparsable, checked_state, client_channel, grpc_server,
+                                 host_of, hub_error)
 
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]", "::1")
+__all__ = ["HubServer", "HubClient", "HubError", "HubUnavailable", "RobotState"]
 Code = grpc.StatusCode
-
-
-def _host_of(address: str) -> str:
-    """'127.0.0.1:50051' -> '127.0.0.1'; '[::1]:0' -> '[::1]'."""
-    host, sep, port = address.rpartition(":")
-    if not sep or not port.isdigit():
-        raise ValueError(f"address: expected 'host:port', got {address!r}")
-    return host
 
 
 class HubServer(hub_pb2_grpc.HubServicer):
@@ -92,11 +94,12 @@ class HubServer(hub_pb2_grpc.HubServicer):
     timeout_s : an entry not refreshed by a publish for this long (s) expires.
     max_message_bytes : largest request/reply gRPC accepts (bytes).
     max_robots : most ids subscribed at once (bounds the hub's memory).
-    max_workers : handler threads.
+    max_workers : handler threads for the unary calls; every open Exchange
+        stream (at most max_robots) runs on a thread of its own besides.
     allow_remote : must be True to bind anything but loopback.
 
     All state lives in ``self._entries`` and ``self._state_dim``, guarded by
-    ``self._lock``; gRPC calls the handlers from ``max_workers`` threads.
+    ``self._lock``; gRPC calls the handlers from many threads at once.
     """
 
     class _Entry:
@@ -112,7 +115,7 @@ class HubServer(hub_pb2_grpc.HubServicer):
     def __init__(self, address: str = "127.0.0.1:0", *, state_dim: int | None = None,
                  timeout_s: float = 1.0, max_message_bytes: int = 1 << 20,
                  max_robots: int = 256, max_workers: int = 8, allow_remote: bool = False):
-        host = _host_of(address)
+        host = host_of(address)
         if host not in LOOPBACK_HOSTS and not allow_remote:
             raise ValueError(f"address: {address!r} is not loopback; pass allow_remote=True "
                              "to expose the hub (no TLS) on the network")
@@ -134,8 +137,9 @@ class HubServer(hub_pb2_grpc.HubServicer):
         self._started = False
         self.port: int | None = None
         self.hub_id = secrets.randbits(64)   # random per server: clients can see a restart
-        self.counts = {"subscribe": 0, "publish": 0, "fetch": 0, "unsubscribe": 0,
-                       "rejected": 0, "expired": 0}
+        self._open_streams = 0
+        self.counts = {"subscribe": 0, "publish": 0, "fetch": 0, "exchange": 0,
+                       "unsubscribe": 0, "rejected": 0, "expired": 0}
 
     # ---- life cycle ---------------------------------------------------------
 
@@ -147,22 +151,12 @@ class HubServer(hub_pb2_grpc.HubServicer):
         if self._started:
             raise RuntimeError("HubServer.start: a HubServer starts once; make a new one to restart")
         self._started = True
-        server = grpc.server(
-            futures.ThreadPoolExecutor(max_workers=self._max_workers, thread_name_prefix="hub"),
-            options=[("grpc.max_receive_message_length", self.max_message_bytes),
-                     ("grpc.max_send_message_length", self.max_message_bytes),
-                     # gRPC enables SO_REUSEPORT by default, which would let a
-                     # second hub silently share a port with the first.
-                     ("grpc.so_reuseport", 0)])
-        hub_pb2_grpc.add_HubServicer_to_server(self, server)
-        try:
-            port = server.add_insecure_port(self.address)
-        except RuntimeError as err:
-            raise OSError(f"address: cannot bind {self.address!r} (port in use?): {err}") from None
-        if port == 0:
-            raise OSError(f"address: cannot bind {self.address!r} (port in use?)")
-        self.port, self._server = port, server
-        server.start()
+        # An open Exchange stream holds a handler thread for its lifetime: size
+        # the pool so that max_workers stay free for unary calls even with
+        # max_robots streams open (the pool starts its threads on demand).
+        self._server, self.port = grpc_server(self, hub_pb2_grpc.add_HubServicer_to_server,
+                                              self.address, self.max_message_bytes,
+                                              self._max_workers + self.max_robots)
         return self
 
     def stop(self, grace_s: float = 0.2) -> None:
@@ -213,7 +207,7 @@ class HubServer(hub_pb2_grpc.HubServicer):
                          "only write its own entry")
         return entry
 
-    # ---- the four RPCs (see hub.proto) ---------------------------------------
+    # ---- the RPCs (see hub.proto) --------------------------------------------
 
     def Subscribe(self, request, context):
         with self._lock:
@@ -232,45 +226,85 @@ class HubServer(hub_pb2_grpc.HubServicer):
             return hub_pb2.SubscribeReply(token=token, state_dim=self._state_dim or 0,
                                           timeout_s=self.timeout_s, hub_id=self.hub_id)
 
-    def Publish(self, request, context):
+    def _store(self, request, context, now: float) -> bool:
+        """Apply one publish (a Publish call or an Exchange message) to the caller's entry.
+
+        Every check comes before the first write, so a refused request changes
+        nothing. Returns ``accepted`` (False: not newer than the stored sequence)."""
+        entry = self._authorise(request, context)
         state = request.state                          # repeated double
+        expected = self._state_dim or len(state)
+        if len(state) != expected or expected == 0:
+            self._reject(context, Code.INVALID_ARGUMENT,
+                         f"state has {len(state)} values; this hub's state_dim is "
+                         f"{self._state_dim if self._state_dim else 'not fixed yet (needs >= 1)'}")
+        bad = next((i for i, v in enumerate(state) if not math.isfinite(v)), None)
+        if bad is not None:
+            self._reject(context, Code.INVALID_ARGUMENT,
+                         f"state[{bad}] is {state[bad]}: every value must be finite")
+        if not math.isfinite(request.stamp):
+            self._reject(context, Code.INVALID_ARGUMENT,
+                         f"stamp is {request.stamp}: it must be a finite time in seconds")
+        self.counts["publish"] += 1
+        if request.sequence <= entry.sequence:         # late or repeated: keep the newer one
+            return False
+        self._state_dim = expected
+        entry.sequence, entry.stamp, entry.state = request.sequence, request.stamp, list(state)
+        entry.received = now
+        return True
+
+    def _add_others(self, robots, caller: int, now: float) -> None:
+        """Append every live entry but the caller's, by id, to the reply's ``robots``."""
+        self.counts["fetch"] += 1
+        for rid in sorted(self._entries):
+            e = self._entries[rid]
+            if rid != caller and e.state is not None:
+                robots.add(robot_id=rid, sequence=e.sequence, stamp=e.stamp,
+                           age_s=now - e.received, state=e.state)
+
+    def Publish(self, request, context):
         with self._lock:
             now = time.monotonic()
             self._expire(now)
-            entry = self._authorise(request, context)
-            expected = self._state_dim or len(state)
-            if len(state) != expected or expected == 0:
-                self._reject(context, Code.INVALID_ARGUMENT,
-                             f"state has {len(state)} values; this hub's state_dim is "
-                             f"{self._state_dim if self._state_dim else 'not fixed yet (needs >= 1)'}")
-            bad = next((i for i, v in enumerate(state) if not math.isfinite(v)), None)
-            if bad is not None:
-                self._reject(context, Code.INVALID_ARGUMENT,
-                             f"state[{bad}] is {state[bad]}: every value must be finite")
-            if not math.isfinite(request.stamp):
-                self._reject(context, Code.INVALID_ARGUMENT,
-                             f"stamp is {request.stamp}: it must be a finite time in seconds")
-            self.counts["publish"] += 1
-            if request.sequence <= entry.sequence:     # late or repeated: keep the newer one
-                return hub_pb2.PublishReply(accepted=False, hub_id=self.hub_id)
-            self._state_dim = expected
-            entry.sequence, entry.stamp, entry.state = request.sequence, request.stamp, list(state)
-            entry.received = now
-            return hub_pb2.PublishReply(accepted=True, hub_id=self.hub_id)
+            accepted = self._store(request, context, now)
+            return hub_pb2.PublishReply(accepted=accepted, hub_id=self.hub_id)
 
     def Fetch(self, request, context):
         with self._lock:
             now = time.monotonic()
             self._expire(now)
             self._authorise(request, context)
-            self.counts["fetch"] += 1
             reply = hub_pb2.FetchReply(hub_id=self.hub_id)
-            for rid in sorted(self._entries):
-                e = self._entries[rid]
-                if rid != request.robot_id and e.state is not None:
-                    reply.robots.add(robot_id=rid, sequence=e.sequence, stamp=e.stamp,
-                                     age_s=now - e.received, state=e.state)
+            self._add_others(reply.robots, request.robot_id, now)
             return reply
+
+    def Exchange(self, request_iterator, context):
+        """Stream handler: a Publish then a Fetch for every message, under one
+        lock hold (so the reply already reflects every publish acknowledged
+        before it). Counted as one publish and one fetch each. A refused
+        message ends this stream only; gRPC runs each open stream on a handler
+        thread of its own, hence the limit of max_robots open streams."""
+        with self._lock:
+            if self._open_streams >= self.max_robots:
+                self._reject(context, Code.RESOURCE_EXHAUSTED,
+                             f"hub has {self._open_streams} Exchange streams open, its limit "
+                             f"(max_robots = {self.max_robots}): one stream per robot")
+            self._open_streams += 1
+        try:
+            for request in request_iterator:
+                with self._lock:
+                    if isinstance(request, Unparsable):    # bytes that are no PublishRequest
+                        self._reject(context, Code.INTERNAL, request.details)
+                    now = time.monotonic()
+                    self._expire(now)
+                    reply = hub_pb2.ExchangeReply(accepted=self._store(request, context, now),
+                                                  hub_id=self.hub_id)
+                    self._add_others(reply.robots, request.robot_id, now)
+                    self.counts["exchange"] += 1
+                yield reply
+        finally:
+            with self._lock:
+                self._open_streams -= 1
 
     def Unsubscribe(self, request, context):
         with self._lock:
@@ -285,19 +319,6 @@ class HubServer(hub_pb2_grpc.HubServicer):
 # Client (one per robot)
 # ============================================================================
 
-class HubError(RuntimeError):
-    """The hub refused a call; ``.code`` is the grpc.StatusCode, ``.details`` its message."""
-
-    def __init__(self, message: str, code: grpc.StatusCode | None = None, details: str = ""):
-        super().__init__(message)
-        self.code, self.details = code, details
-
-
-class HubUnavailable(HubError, ConnectionError):
-    """The hub did not answer within the deadline, or stopped while answering
-    (down, restarting, wrong address). Retrying later is the remedy."""
-
-
 class RobotState(NamedTuple):
     """One other robot as fetched: state (state_dim,), sequence, stamp (publisher's
     clock, s since the epoch) and age_s (hub's clock, s since it was received)."""
@@ -305,6 +326,12 @@ class RobotState(NamedTuple):
     sequence: int
     stamp: float
     age_s: float
+
+
+def _robot_states(robots) -> dict[int, RobotState]:
+    """A reply's repeated RobotState messages as {robot_id: RobotState}."""
+    return {r.robot_id: RobotState(np.array(r.state, dtype=np.float64), r.sequence,
+                                   r.stamp, r.age_s) for r in robots}
 
 
 class HubClient:
@@ -317,6 +344,10 @@ class HubClient:
     deadline_s : deadline of every call (s).
     subscribe : subscribe in the constructor (default), so a taken id or an
         unreachable hub fails here; False defers it to the first call.
+    stream : how ``exchange()`` talks to the hub: True (default) one message
+        on this robot's long-lived Exchange stream per call (one round trip);
+        False a Publish and then a Fetch call. publish() and fetch() are
+        single calls either way.
 
     Attributes after subscribing: ``state_dim`` (0 while the hub has not fixed
     it), ``timeout_s`` (the hub's expiry, s), ``hub_id`` (changes when the hub
@@ -324,21 +355,17 @@ class HubClient:
     """
 
     def __init__(self, address: str, robot_id: int, *, deadline_s: float = 1.0,
-                 subscribe: bool = True, max_message_bytes: int = 1 << 22):
-        _host_of(address)
+                 subscribe: bool = True, max_message_bytes: int = 1 << 22, stream: bool = True):
+        host_of(address)
         if isinstance(robot_id, bool) or int(robot_id) != robot_id or not 0 <= robot_id < 2**32:
             raise ValueError(f"robot_id: expected an int in [0, 2**32), got {robot_id!r}")
         if not (math.isfinite(deadline_s) and deadline_s > 0):
             raise ValueError(f"deadline_s: expected a positive number of seconds, got {deadline_s!r}")
         self.address, self.robot_id, self.deadline_s = address, int(robot_id), float(deadline_s)
-        self._channel = grpc.insecure_channel(address, options=[
-            ("grpc.max_receive_message_length", int(max_message_bytes)),
-            ("grpc.max_send_message_length", int(max_message_bytes)),
-            # Reconnect quickly after a hub restart (gRPC's default backoff grows to 120 s).
-            ("grpc.initial_reconnect_backoff_ms", 100),
-            ("grpc.min_reconnect_backoff_ms", 100),
-            ("grpc.max_reconnect_backoff_ms", 500)])
+        self.stream = bool(stream)
+        self._channel = client_channel(address, max_message_bytes)
         self._stub = hub_pb2_grpc.HubStub(self._channel)
+        self._exchange = ExchangeStream(self._stub, self.deadline_s)   # opened by the first exchange()
         self._lock = threading.Lock()     # guards token, sequence and the hub's parameters
         self._token: bytes | None = None
         self._sequence = 0
@@ -350,21 +377,17 @@ class HubClient:
     # ---- calls ------------------------------------------------------------
 
     def _rpc(self, name: str, request, wait_for_ready: bool = False):
-        """One call of RPC ``name`` with the deadline; gRPC errors become HubError / HubUnavailable."""
+        """One call of RPC ``name`` with the deadline. A refusal raises HubError
+        (``.code``: the status); no answer in time raises HubUnavailable."""
         if self._closed:
             raise HubError(f"HubClient of robot_id {self.robot_id} is closed")
         try:
+            if name == "Exchange":
+                return self._exchange.round_trip(request)
             return getattr(self._stub, name)(request, timeout=self.deadline_s,
                                              wait_for_ready=wait_for_ready)
         except grpc.RpcError as err:
-            code, details = err.code(), err.details() or ""
-            # CANCELLED: the hub shut down while this call was in flight.
-            if code in (Code.UNAVAILABLE, Code.DEADLINE_EXCEEDED, Code.CANCELLED):
-                raise HubUnavailable(f"hub at {self.address} did not answer {name} within "
-                                     f"{self.deadline_s:g} s ({code.name}: {details})",
-                                     code, details) from None
-            raise HubError(f"hub refused {name} of robot_id {self.robot_id}: "
-                           f"{code.name}: {details}", code, details) from None
+            raise hub_error(err, name, self.address, self.robot_id, self.deadline_s) from None
 
     def subscribe(self) -> None:
         """Join the hub (again): get a fresh token. Waits up to deadline_s for the hub."""
@@ -399,6 +422,19 @@ class HubClient:
             self._token = None
         self.subscribe()
 
+    def _send_state(self, rpc: str, state_vector, stamp: float | None):
+        """Check a state, give it the next sequence number and send it by ``rpc``
+        ("Publish" or "Exchange"); return the hub's reply."""
+        values, stamp = checked_state(state_vector, stamp, self.state_dim)
+        with self._lock:
+            self._sequence += 1
+            sequence = self._sequence
+        reply = self._authorised(rpc, lambda token: hub_pb2.PublishRequest(
+            robot_id=self.robot_id, token=token, sequence=sequence, stamp=stamp, state=values))
+        with self._lock:
+            self.hub_id, self.state_dim = reply.hub_id, self.state_dim or len(values)
+        return reply
+
     def publish(self, state_vector, stamp: float | None = None) -> bool:
         """Replace this robot's entry on the hub.
 
@@ -407,26 +443,22 @@ class HubClient:
         stamp : when the state was measured, s since the Unix epoch (default: now).
         Returns False if the hub kept a newer message of this robot instead.
         """
-        x = np.asarray(state_vector, dtype=np.float64)
-        if x.ndim != 1 or x.size == 0:
-            raise ValueError(f"state_vector: expected a non-empty 1-D array, got shape {x.shape}")
-        if self.state_dim and x.size != self.state_dim:
-            raise ValueError(f"state_vector: expected length {self.state_dim} (the hub's "
-                             f"state_dim), got {x.size}")
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"state_vector: every value must be finite, got {x}")
-        stamp = time.time() if stamp is None else float(stamp)
-        if not math.isfinite(stamp):
-            raise ValueError(f"stamp: expected a finite time in seconds, got {stamp}")
-        with self._lock:
-            self._sequence += 1
-            sequence = self._sequence
-        values = x.tolist()
-        reply = self._authorised("Publish", lambda token: hub_pb2.PublishRequest(
-            robot_id=self.robot_id, token=token, sequence=sequence, stamp=stamp, state=values))
-        with self._lock:
-            self.hub_id, self.state_dim = reply.hub_id, self.state_dim or x.size
-        return reply.accepted
+        return self._send_state("Publish", state_vector, stamp).accepted
+
+    def exchange(self, state_vector, stamp: float | None = None) -> dict[int, RobotState]:
+        """Publish this robot's state and fetch the others', in one round trip.
+
+        state_vector, stamp : as for publish(), with the same checks.
+        Returns what fetch_states() would right after the publish: every other
+        live robot, {robot_id: RobotState(state (state_dim,), sequence, stamp, age_s)},
+        read by the hub after it stored this state. Deadline, errors and the
+        transparent re-subscribe are those of publish() and fetch(); how the
+        call travels is the constructor's ``stream`` option.
+        """
+        if not self.stream:
+            self.publish(state_vector, stamp)
+            return self.fetch_states()
+        return _robot_states(self._send_state("Exchange", state_vector, stamp).robots)
 
     @property
     def sequence(self) -> int:
@@ -439,8 +471,7 @@ class HubClient:
             robot_id=self.robot_id, token=token))
         with self._lock:
             self.hub_id = reply.hub_id
-        return {r.robot_id: RobotState(np.array(r.state, dtype=np.float64), r.sequence,
-                                       r.stamp, r.age_s) for r in reply.robots}
+        return _robot_states(reply.robots)
 
     def fetch(self) -> dict[int, tuple[np.ndarray, float]]:
         """Every other live robot: {robot_id: (state (state_dim,), stamp in s)}."""
@@ -448,6 +479,7 @@ class HubClient:
 
     def close(self) -> None:
         """Leave the hub at once (best effort) and close the connection. Idempotent."""
+        self._exchange.close()
         with self._lock:
             token, self._token = self._token, None
         if token is not None:

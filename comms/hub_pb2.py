@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x0f\x63omms/hub.proto\x12\x0fmultientity.hub\"$\n\x10SubscribeRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\"U\n\x0eSubscribeReply\x12\r\n\x05token\x18\x01 \x01(\x0c\x12\x11\n\tstate_dim\x18\x02 \x01(\r\x12\x11\n\ttimeout_s\x18\x03 \x01(\x01\x12\x0e\n\x06hub_id\x18\x04 \x01(\x04\"a\n\x0ePublishRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\r\n\x05token\x18\x02 \x01(\x0c\x12\x10\n\x08sequence\x18\x03 \x01(\x04\x12\r\n\x05stamp\x18\x04 \x01(\x01\x12\r\n\x05state\x18\x05 \x03(\x01\"0\n\x0cPublishReply\x12\x10\n\x08\x61\x63\x63\x65pted\x18\x01 \x01(\x08\x12\x0e\n\x06hub_id\x18\x02 \x01(\x04\"/\n\x0c\x46\x65tchRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\r\n\x05token\x18\x02 \x01(\x0c\"]\n\nRobotState\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\x10\n\x08sequence\x18\x02 \x01(\x04\x12\r\n\x05stamp\x18\x03 \x01(\x01\x12\r\n\x05\x61ge_s\x18\x04 \x01(\x01\x12\r\n\x05state\x18\x05 \x03(\x01\"I\n\nFetchReply\x12+\n\x06robots\x18\x01 \x03(\x0b\x32\x1b.multientity.hub.RobotState\x12\x0e\n\x06hub_id\x18\x02 \x01(\x04\"5\n\x12UnsubscribeRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\r\n\x05token\x18\x02 \x01(\x0c\"\x12\n\x10UnsubscribeReply2\xbd\x02\n\x03Hub\x12O\n\tSubscribe\x12!.multientity.hub.SubscribeRequest\x1a\x1f.multientity.hub.SubscribeReply\x12I\n\x07Publish\x12\x1f.multientity.hub.PublishRequest\x1a\x1d.multientity.hub.PublishReply\x12\x43\n\x05\x46\x65tch\x12\x1d.multientity.hub.FetchRequest\x1a\x1b.multientity.hub.FetchReply\x12U\n\x0bUnsubscribe\x12#.multientity.hub.UnsubscribeRequest\x1a!.multientity.hub.UnsubscribeReplyb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x0f\x63omms/hub.proto\x12\x0fmultientity.hub\"$\n\x10SubscribeRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\"U\n\x0eSubscribeReply\x12\r\n\x05token\x18\x01 \x01(\x0c\x12\x11\n\tstate_dim\x18\x02 \x01(\r\x12\x11\n\ttimeout_s\x18\x03 \x01(\x01\x12\x0e\n\x06hub_id\x18\x04 \x01(\x04\"a\n\x0ePublishRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\r\n\x05token\x18\x02 \x01(\x0c\x12\x10\n\x08sequence\x18\x03 \x01(\x04\x12\r\n\x05stamp\x18\x04 \x01(\x01\x12\r\n\x05state\x18\x05 \x03(\x01\"0\n\x0cPublishReply\x12\x10\n\x08\x61\x63\x63\x65pted\x18\x01 \x01(\x08\x12\x0e\n\x06hub_id\x18\x02 \x01(\x04\"/\n\x0c\x46\x65tchRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\r\n\x05token\x18\x02 \x01(\x0c\"]\n\nRobotState\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\x10\n\x08sequence\x18\x02 \x01(\x04\x12\r\n\x05stamp\x18\x03 \x01(\x01\x12\r\n\x05\x61ge_s\x18\x04 \x01(\x01\x12\r\n\x05state\x18\x05 \x03(\x01\"I\n\nFetchReply\x12+\n\x06robots\x18\x01 \x03(\x0b\x32\x1b.multientity.hub.RobotState\x12\x0e\n\x06hub_id\x18\x02 \x01(\x04\"^\n\rExchangeReply\x12\x10\n\x08\x61\x63\x63\x65pted\x18\x01 \x01(\x08\x12+\n\x06robots\x18\x02 \x03(\x0b\x32\x1b.multientity.hub.RobotState\x12\x0e\n\x06hub_id\x18\x03 \x01(\x04\"5\n\x12UnsubscribeRequest\x12\x10\n\x08robot_id\x18\x01 \x01(\r\x12\r\n\x05token\x18\x02 \x01(\x0c\"\x12\n\x10UnsubscribeReply2\x8e\x03\n\x03Hub\x12O\n\tSubscribe\x12!.multientity.hub.SubscribeRequest\x1a\x1f.multientity.hub.SubscribeReply\x12I\n\x07Publish\x12\x1f.multientity.hub.PublishRequest\x1a\x1d.multientity.hub.PublishReply\x12\x43\n\x05\x46\x65tch\x12\x1d.multientity.hub.FetchRequest\x1a\x1b.multientity.hub.FetchReply\x12U\n\x0bUnsubscribe\x12#.multientity.hub.UnsubscribeRequest\x1a!.multientity.hub.UnsubscribeReply\x12O\n\x08\x45xchange\x12\x1f.multientity.hub.PublishRequest\x1a\x1e.multientity.hub.ExchangeReply(\x01\x30\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -45,10 +45,12 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_ROBOTSTATE']._serialized_end=452
   _globals['_FETCHREPLY']._serialized_start=454
   _globals['_FETCHREPLY']._serialized_end=527
-  _globals['_UNSUBSCRIBEREQUEST']._serialized_start=529
-  _globals['_UNSUBSCRIBEREQUEST']._serialized_end=582
-  _globals['_UNSUBSCRIBEREPLY']._serialized_start=584
-  _globals['_UNSUBSCRIBEREPLY']._serialized_end=602
-  _globals['_HUB']._serialized_start=605
-  _globals['_HUB']._serialized_end=922
+  _globals['_EXCHANGEREPLY']._serialized_start=529
+  _globals['_EXCHANGEREPLY']._serialized_end=623
+  _globals['_UNSUBSCRIBEREQUEST']._serialized_start=625
+  _globals['_UNSUBSCRIBEREQUEST']._serialized_end=678
+  _globals['_UNSUBSCRIBEREPLY']._serialized_start=680
+  _globals['_UNSUBSCRIBEREPLY']._serialized_end=698
+  _globals['_HUB']._serialized_start=701
+  _globals['_HUB']._serialized_end=1099
 # @@protoc_insertion_point(module_scope)

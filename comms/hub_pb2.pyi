@@ -76,6 +76,16 @@ class FetchReply(_message.Message):
     hub_id: int
     def __init__(self, robots: _Optional[_Iterable[_Union[RobotState, _Mapping]]] = ..., hub_id: _Optional[int] = ...) -> None: ...
 
+class ExchangeReply(_message.Message):
+    __slots__ = ("accepted", "robots", "hub_id")
+    ACCEPTED_FIELD_NUMBER: _ClassVar[int]
+    ROBOTS_FIELD_NUMBER: _ClassVar[int]
+    HUB_ID_FIELD_NUMBER: _ClassVar[int]
+    accepted: bool
+    robots: _containers.RepeatedCompositeFieldContainer[RobotState]
+    hub_id: int
+    def __init__(self, accepted: _Optional[bool] = ..., robots: _Optional[_Iterable[_Union[RobotState, _Mapping]]] = ..., hub_id: _Optional[int] = ...) -> None: ...
+
 class UnsubscribeRequest(_message.Message):
     __slots__ = ("robot_id", "token")
     ROBOT_ID_FIELD_NUMBER: _ClassVar[int]

@@ -55,6 +55,11 @@ class HubStub:
                 request_serializer=comms_dot_hub__pb2.UnsubscribeRequest.SerializeToString,
                 response_deserializer=comms_dot_hub__pb2.UnsubscribeReply.FromString,
                 _registered_method=True)
+        self.Exchange = channel.stream_stream(
+                '/multientity.hub.Hub/Exchange',
+                request_serializer=comms_dot_hub__pb2.PublishRequest.SerializeToString,
+                response_deserializer=comms_dot_hub__pb2.ExchangeReply.FromString,
+                _registered_method=True)
 
 
 class HubServicer:
@@ -89,6 +94,15 @@ class HubServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def Exchange(self, request_iterator, context):
+        """Publish + Fetch in one round trip, on one stream per robot: every message
+        is a publish (same fields and rules as Publish), and the hub answers each,
+        in order, with the latest state of every other live robot.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_HubServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -111,6 +125,11 @@ def add_HubServicer_to_server(servicer, server):
                     servicer.Unsubscribe,
                     request_deserializer=comms_dot_hub__pb2.UnsubscribeRequest.FromString,
                     response_serializer=comms_dot_hub__pb2.UnsubscribeReply.SerializeToString,
+            ),
+            'Exchange': grpc.stream_stream_rpc_method_handler(
+                    servicer.Exchange,
+                    request_deserializer=comms_dot_hub__pb2.PublishRequest.FromString,
+                    response_serializer=comms_dot_hub__pb2.ExchangeReply.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -222,6 +241,33 @@ class Hub:
             '/multientity.hub.Hub/Unsubscribe',
             comms_dot_hub__pb2.UnsubscribeRequest.SerializeToString,
             comms_dot_hub__pb2.UnsubscribeReply.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def Exchange(request_iterator,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.stream_stream(
+            request_iterator,
+            target,
+            '/multientity.hub.Hub/Exchange',
+            comms_dot_hub__pb2.PublishRequest.SerializeToString,
+            comms_dot_hub__pb2.ExchangeReply.FromString,
             options,
             channel_credentials,
             insecure,

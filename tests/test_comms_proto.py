@@ -14,7 +14,11 @@ def test_generated_code_imports_as_part_of_the_package():
     assert hasattr(hub_pb2_grpc, "HubStub") and hasattr(hub_pb2_grpc, "add_HubServicer_to_server")
     assert hub_pb2.DESCRIPTOR.name == "comms/hub.proto"
     service = hub_pb2.DESCRIPTOR.services_by_name["Hub"]
-    assert sorted(m.name for m in service.methods) == ["Fetch", "Publish", "Subscribe", "Unsubscribe"]
+    assert sorted(m.name for m in service.methods) == ["Exchange", "Fetch", "Publish", "Subscribe",
+                                                        "Unsubscribe"]
+    exchange = service.methods_by_name["Exchange"]   # one bidirectional stream per robot
+    assert exchange.client_streaming and exchange.server_streaming
+    assert exchange.input_type.name == "PublishRequest" and exchange.output_type.name == "ExchangeReply"
     fields = hub_pb2.PublishRequest.DESCRIPTOR.fields_by_name
     assert set(fields) == {"robot_id", "token", "sequence", "stamp", "state"}
     assert fields["state"].is_repeated
