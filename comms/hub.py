@@ -175,6 +175,11 @@ class HubServer(hub_pb2_grpc.HubServicer):
     def state_dim(self) -> int | None:
         return self._state_dim
 
+    @property
+    def open_streams(self) -> int:
+        """Exchange streams open now (one per streaming robot)."""
+        return self._open_streams
+
     def robot_ids(self) -> list[int]:
         """Ids currently subscribed and not expired, sorted."""
         with self._lock:

@@ -1,11 +1,14 @@
 """Load on loopback: many robots publishing and fetching at a fixed rate, with a hub restart.
 
+Each scenario runs for both paths: "unary" (publish() then fetch_states(),
+two calls) and "stream" (exchange(), one message on each robot's stream).
 Default suite: 20 clients x 20 Hz for 3 s (restart at 1.5 s).
 Slow suite (``python -m pytest -m slow tests/test_comms_load.py``): 20 x 20 Hz for 10 s.
 
 What must hold (no timing figures are asserted; benchmarks/bench_comms.py measures latency):
-* no update lost: a fetch that starts after robot j's publish of sequence s
-  was acknowledged by the same hub incarnation shows j with sequence >= s;
+* no update lost: a fetch (or exchange) that starts after robot j's publish
+  of sequence s was acknowledged by the same hub incarnation shows j with
+  sequence >= s;
 * every fetched sequence is one that robot really published;
 * per fetching robot, each other robot's sequence never goes backwards,
   across the restart too (the client keeps counting);
@@ -24,12 +27,12 @@ N_CLIENTS, RATE_HZ, STATE_DIM = 20, 20.0, 6
 
 
 class Robot(threading.Thread):
-    """Publish then fetch every 1/RATE_HZ s; log acks and fetches with hub clock times."""
+    """Publish then fetch (or exchange) every 1/RATE_HZ s; log acks and fetches with their times."""
 
-    def __init__(self, address, robot_id, t_end):
+    def __init__(self, address, robot_id, t_end, stream):
         super().__init__(daemon=True)
-        self.client = HubClient(address, robot_id, deadline_s=1.0)
-        self.t_end = t_end
+        self.client = HubClient(address, robot_id, deadline_s=1.0, stream=stream)
+        self.t_end, self.stream = t_end, stream
         self.acks = []          # (t_ack, hub_id, sequence) of accepted publishes
         self.fetches = []       # (t_start, hub_id, {robot_id: sequence})
         self.unavailable = 0    # calls that failed while the hub was down
@@ -42,10 +45,16 @@ class Robot(threading.Thread):
             while time.monotonic() < self.t_end:
                 try:
                     k += 1
-                    if c.publish([float(c.robot_id), float(k)] + [0.5] * (STATE_DIM - 2)):
+                    state = [float(c.robot_id), float(k)] + [0.5] * (STATE_DIM - 2)
+                    if self.stream:
+                        t0 = time.monotonic()             # the hub reads the others after this
+                        others = c.exchange(state)
                         self.acks.append((time.monotonic(), c.hub_id, c.sequence))
-                    t0 = time.monotonic()
-                    others = c.fetch_states()
+                    else:
+                        if c.publish(state):
+                            self.acks.append((time.monotonic(), c.hub_id, c.sequence))
+                        t0 = time.monotonic()
+                        others = c.fetch_states()
                     self.fetches.append((t0, c.hub_id, {rid: s.sequence for rid, s in others.items()}))
                     for rid, s in others.items():
                         assert s.state[0] == rid, "entry holds another robot's state"
@@ -57,11 +66,11 @@ class Robot(threading.Thread):
             self.errors.append(err)
 
 
-def run_load(duration_s, restart_at_s):
+def run_load(duration_s, restart_at_s, stream):
     server = HubServer("127.0.0.1:0", state_dim=STATE_DIM, timeout_s=2.0, max_workers=8).start()
     address, first_hub = f"127.0.0.1:{server.port}", server.hub_id
     t_start = time.monotonic()
-    robots = [Robot(address, i, t_start + duration_s) for i in range(1, N_CLIENTS + 1)]
+    robots = [Robot(address, i, t_start + duration_s, stream) for i in range(1, N_CLIENTS + 1)]
     for r in robots:
         r.start()
     time.sleep(max(0.0, t_start + restart_at_s - time.monotonic()))
@@ -115,12 +124,14 @@ def check(robots, first_hub, second_hub, duration_s):
     assert n_checked > len(robots) * (len(robots) - 1) * RATE_HZ * duration_s * 0.25
 
 
-def test_load_20_clients_20_hz_3_s_with_restart():
-    robots, first, second = run_load(duration_s=3.0, restart_at_s=1.5)
+@pytest.mark.parametrize("path", ["unary", "stream"])
+def test_load_20_clients_20_hz_3_s_with_restart(path):
+    robots, first, second = run_load(duration_s=3.0, restart_at_s=1.5, stream=path == "stream")
     check(robots, first, second, 3.0)
 
 
 @pytest.mark.slow
-def test_load_20_clients_20_hz_10_s_with_restart():
-    robots, first, second = run_load(duration_s=10.0, restart_at_s=5.0)
+@pytest.mark.parametrize("path", ["unary", "stream"])
+def test_load_20_clients_20_hz_10_s_with_restart(path):
+    robots, first, second = run_load(duration_s=10.0, restart_at_s=5.0, stream=path == "stream")
     check(robots, first, second, 10.0)
