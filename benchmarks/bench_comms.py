@@ -1,24 +1,42 @@
-"""Benchmark: the hub's publish + fetch latency on loopback, 1 and 20 robots.
+"""Benchmark: the hub's latency on loopback, unary calls beside the stream, 1 and 20 robots.
 
-    python benchmarks/bench_comms.py                   # both scenarios: hub in its own process,
+    python benchmarks/bench_comms.py                   # hub in its own process,
                                                        # 20 robots spread over 4 processes
     python benchmarks/bench_comms.py --procs 20        # every robot its own process
     python benchmarks/bench_comms.py --procs 1         # 20 robots as threads of one process (one GIL)
 
-Scenario "1 robot": one client calls publish() then fetch() back to back
-(`--n1` pairs; one other robot's entry on the hub, so fetch returns one state).
-Scenario "N robots @ R Hz": N clients, each publishing then fetching every
-1/R s for `--duration` s (state_dim 7, so each fetch returns N-1 states).
-The hub runs in its own process (`multientity hub`); the robots are spread
-over `--procs` processes (default 4, i.e. 5 robot threads per process).
+Two paths, measured side by side in one run against the same hub:
+  unary   publish() then fetch(): two gRPC calls per robot update (as before
+          the stream existed; still the API's single calls);
+  stream  exchange(): one message on the robot's long-lived Exchange stream,
+          answered with the others' latest states.
+
+Scenario "1 robot": one client updates back to back, `--n1` updates per path,
+in blocks that alternate between the paths (one other robot's entry on the
+hub, so each update returns one state).
+Scenario "N robots @ R Hz": N clients, each updating every 1/R s for
+`--duration` s (state_dim 7, so each reply holds N-1 states), spread over
+`--procs` processes (default 4, i.e. 5 robot threads per process); the paths
+take turns for `--rounds` rounds each (unary, stream, unary, ...), so that a
+burst of load on the shared machine does not hit one path only.
 `--procs 20` gives every robot its own process as on real robots, but on a
 2-core machine 21 Python processes mostly measure the OS scheduler;
 `--procs 1` puts all robots in one process (one GIL for all clients).
-Latency = wall time of one publish() + fetch() pair in the robot's process
-(perf_counter), also split into publish and fetch. Prints p50 / p99 / max in ms.
+The hub always runs in its own process (`multientity hub`).
 
-Goals (issue 7): p50 <= 1 ms for one robot; p99 <= 10 ms at 20 robots x 20 Hz.
-The machine has 2 cores shared with other work: the figures are noisy.
+Latency = wall time of one robot update in the robot's process (perf_counter):
+publish() + fetch() for unary (also split into the two), exchange() for the
+stream. Prints p50 / p99 / max in ms.
+
+Lost updates: every robot logs when each of its updates was acknowledged
+(CLOCK_MONOTONIC, shared by all processes on Linux) and which sequence of
+every other robot each reply held. A reply read after robot j's update s was
+acknowledged must hold j with a sequence >= s; one that holds an older one,
+or lacks j, counts as a lost update, and so does every failed call.
+
+Goals: p99(N robots) / p50(1 robot) <= 10 with zero lost updates, and p99 of
+N robots <= 10 ms on a quiet machine. This machine has 2 cores shared with
+other work: the load average is printed with the figures.
 """
 
 from __future__ import annotations
@@ -38,54 +56,115 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 STATE_DIM = 7
+PATHS = ("unary", "stream")
 
 
-def robot_loop(address, robot_id, rate_hz, t_start, duration_s, n_pairs, phase):
-    """One robot: returns (pair_ms, publish_ms, fetch_ms, n_neighbours_last, errors).
+def update(client, path, state):
+    """One robot update; returns (t_read, others {id: sequence}, publish_s, fetch_s).
 
-    With a rate, cycle k starts at t_start + (k + phase) / rate_hz (phase in [0, 1))."""
+    t_read (monotonic s) is when the hub's read of the others could start at
+    the earliest: after the publish was acknowledged (unary) or when the
+    message was sent (stream; the hub stores it, then reads)."""
+    if path == "stream":
+        t_read, t0 = time.monotonic(), time.perf_counter()
+        others = client.exchange(state)
+        return t_read, {i: s.sequence for i, s in others.items()}, time.perf_counter() - t0, 0.0
+    t0 = time.perf_counter()
+    client.publish(state)
+    t1 = time.perf_counter()
+    t_read = time.monotonic()
+    others = client.fetch_states()
+    return t_read, {i: s.sequence for i, s in others.items()}, t1 - t0, time.perf_counter() - t1
+
+
+def robot_loop(address, robot_id, path, rate_hz, t_start, duration_s, phase):
+    """One robot at rate_hz: cycle k starts at t_start + (k + phase) / rate_hz (phase in [0, 1)).
+
+    Returns a dict: lists total/publish/fetch (ms), acks [(t_ack, sequence)],
+    reads [(t_read, t_done, {id: sequence})]; errors (failed calls) and t_leave
+    (monotonic s when it unsubscribed)."""
     from comms import HubClient, HubError
     client = HubClient(address, robot_id, deadline_s=2.0)
     state = np.zeros(STATE_DIM)
     state[0] = robot_id
-    pair, pub, fet, n_seen, errors = [], [], [], 0, 0
-    period, k = (1.0 / rate_hz if rate_hz else 0.0), 0
+    out = {"total": [], "publish": [], "fetch": [], "acks": [], "reads": [], "errors": 0,
+           "t_leave": float("inf")}
+    period = 1.0 / rate_hz
     t_start += phase * period
     while time.monotonic() < t_start:                 # every robot starts at its phase
         time.sleep(0.001)
-    t_end = t_start + duration_s if duration_s else float("inf")
-    while (k < n_pairs if n_pairs else time.monotonic() < t_end):
+    k = 0
+    while time.monotonic() < t_start + duration_s:
         state[1] = k
         try:
-            t0 = time.perf_counter()
-            client.publish(state)
-            t1 = time.perf_counter()
-            n_seen = len(client.fetch())
-            t2 = time.perf_counter()
+            t_read, others, t_pub, t_fet = update(client, path, state)
+            t_done = time.monotonic()
+            out["acks"].append((t_done, client.sequence))
         except HubError:
-            errors += 1
-            continue
-        finally:
-            k += 1
-        pub.append(t1 - t0), fet.append(t2 - t1), pair.append(t2 - t0)
-        if period:
-            time.sleep(max(0.0, t_start + k * period - time.monotonic()))
+            out["errors"] += 1
+        else:
+            out["reads"].append((t_read, t_done, others))
+            out["total"].append(1e3 * (t_pub + t_fet))
+            out["publish"].append(1e3 * t_pub)
+            out["fetch"].append(1e3 * t_fet)
+        k += 1
+        time.sleep(max(0.0, t_start + k * period - time.monotonic()))
+    out["t_leave"] = time.monotonic()
     client.close()
-    ms = lambda a: (np.asarray(a) * 1e3).tolist()  # noqa: E731
-    return ms(pair), ms(pub), ms(fet), n_seen, errors
+    return out
 
 
-def process_worker(address, robot_ids, phases, rate_hz, t_start, duration_s, n_pairs, queue):
-    """Run robot_loop for each id (threads if more than one) and send the results."""
+def one_robot_loop(address, n_per_path, block):
+    """One robot, back to back, alternating blocks of `block` updates per path."""
+    from comms import HubClient
+    client = HubClient(address, 1, deadline_s=2.0)
+    state = np.zeros(STATE_DIM)
+    out = {p: {"total": [], "publish": [], "fetch": []} for p in PATHS}
+    for _ in range(10):                               # warm up both (the stream opens here)
+        for p in PATHS:
+            update(client, p, state)
+    done = 0
+    while done < n_per_path:
+        n = min(block, n_per_path - done)
+        for p in PATHS:
+            for _ in range(n):
+                _, _, t_pub, t_fet = update(client, p, state)
+                out[p]["total"].append(1e3 * (t_pub + t_fet))
+                out[p]["publish"].append(1e3 * t_pub)
+                out[p]["fetch"].append(1e3 * t_fet)
+        done += n
+    client.close()
+    return out
+
+
+def process_worker(task, args, queue):
+    """Run one robot (one_robot_loop) or several robot threads (robot_loop), send the results."""
+    if task == "one":
+        queue.put(one_robot_loop(*args))
+        return
+    address, robot_ids, phases, path, rate_hz, t_start, duration_s = args
     results = {}
     threads = [threading.Thread(target=lambda rid=rid, ph=ph: results.__setitem__(
-        rid, robot_loop(address, rid, rate_hz, t_start, duration_s, n_pairs, ph)))
+        rid, robot_loop(address, rid, path, rate_hz, t_start, duration_s, ph)))
         for rid, ph in zip(robot_ids, phases)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
     queue.put(results)
+
+
+def in_processes(jobs, timeout_s):
+    """Run process_worker(task, args) for each (task, args) in its own spawned process; gather."""
+    ctx = mp.get_context("spawn")                    # gRPC does not survive fork()
+    queue = ctx.Queue()
+    procs = [ctx.Process(target=process_worker, args=(task, args, queue)) for task, args in jobs]
+    for p in procs:
+        p.start()
+    results = [queue.get(timeout=timeout_s) for _ in procs]
+    for p in procs:
+        p.join(30)
+    return results
 
 
 def start_hub():
@@ -102,72 +181,138 @@ def start_hub():
     return proc, m.group(1)
 
 
-def run_scenario(address, n_robots, n_procs, rate_hz, duration_s, n_pairs, aligned=False):
-    ctx = mp.get_context("spawn")                    # gRPC does not survive fork()
-    queue = ctx.Queue()
+def run_many(address, path, n_robots, n_procs, rate_hz, duration_s, aligned):
+    """N robots at rate_hz for duration_s; returns {robot_id: robot_loop's dict}."""
     groups = [list(range(1 + p, n_robots + 1, n_procs)) for p in range(n_procs)]
     t_start = time.monotonic() + 3.0 + 0.1 * n_procs  # time for every process to import and connect
     # Robots' clocks are independent: by default their cycles are spread evenly
     # over one period (robot i starts i/N of a period late); --aligned makes them
     # all fire at the same instant (the worst case for the hub's queue).
     phase = lambda rid: 0.0 if aligned else (rid - 1) / n_robots  # noqa: E731
-    procs = [ctx.Process(target=process_worker, args=(address, ids, [phase(i) for i in ids], rate_hz,
-                                                      t_start, duration_s, n_pairs, queue))
-             for ids in groups]
-    for p in procs:
-        p.start()
+    jobs = [("many", (address, ids, [phase(i) for i in ids], path, rate_hz, t_start, duration_s))
+            for ids in groups]
     results = {}
-    for _ in procs:
-        results.update(queue.get(timeout=120 + (duration_s or 0)))
-    for p in procs:
-        p.join(30)
+    for part in in_processes(jobs, 120 + duration_s):
+        results.update(part)
     return results
 
 
-def report(name, results, goal):
-    pair = np.concatenate([r[0] for r in results.values()])
-    pub = np.concatenate([r[1] for r in results.values()])
-    fet = np.concatenate([r[2] for r in results.values()])
-    errors = sum(r[4] for r in results.values())
-    seen = sorted({r[3] for r in results.values()})
-    print(f"\n{name}: {pair.size} publish+fetch pairs, {errors} errors, neighbours seen at the end {seen}")
-    for label, a in (("publish+fetch", pair), ("  publish", pub), ("  fetch", fet)):
-        p50, p99 = np.percentile(a, [50, 99])
-        print(f"  {label:14s} p50 {p50:6.3f} ms   p99 {p99:6.3f} ms   max {a.max():7.3f} ms")
-    print(f"  goal: {goal}")
-    return pair
+def lost_updates(results):
+    """(lost, checked): replies that missed an update acknowledged before they were read.
+
+    A reply lacking robot j counts only if it came back before j left the hub
+    (at the end of its run j unsubscribes, and then it is rightly gone)."""
+    acks = {}
+    for rid, r in results.items():
+        if r["acks"]:
+            t, seq = np.array(r["acks"]).T
+            acks[rid] = (t, np.maximum.accumulate(seq), r["t_leave"])  # newest sequence acked by t
+    lost = checked = 0
+    for me, r in results.items():
+        for t_read, t_done, seen in r["reads"]:
+            for j, (t, best, t_leave) in acks.items():
+                n = np.searchsorted(t, t_read)            # j's acks strictly before the read
+                if j == me or not n or (j not in seen and t_done >= t_leave):
+                    continue
+                checked += 1
+                lost += seen.get(j, 0) < best[n - 1]
+    return lost, checked
+
+
+def stats(a):
+    a = np.asarray(a, dtype=float)
+    return np.percentile(a, 50), np.percentile(a, 99), a.max()
+
+
+def print_latency(label, a):
+    p50, p99, mx = stats(a)
+    print(f"  {label:16s} p50 {p50:6.3f} ms   p99 {p99:6.3f} ms   max {mx:7.3f} ms")
+
+
+def load_average():
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n1", type=int, default=2000, help="pairs in the 1-robot scenario")
+    parser.add_argument("--n1", type=int, default=2000, help="updates per path in the 1-robot scenario")
     parser.add_argument("--robots", type=int, default=20)
     parser.add_argument("--rate", type=float, default=20.0, help="Hz per robot")
-    parser.add_argument("--duration", type=float, default=5.0, help="s of the N-robot scenario")
+    parser.add_argument("--duration", type=float, default=5.0, help="s of one N-robot round")
+    parser.add_argument("--rounds", type=int, default=2, help="N-robot rounds per path (alternating)")
     parser.add_argument("--procs", type=int, default=4,
                         help="processes the N robots are spread over (default 4)")
     parser.add_argument("--aligned", action="store_true",
                         help="all robots fire at the same instant (default: phases spread over a period)")
     args = parser.parse_args(argv)
+    for name in ("n1", "robots", "rounds", "procs"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name}: expected a positive int, got {getattr(args, name)}")
+    if not (args.rate > 0 and args.duration > 0):
+        parser.error(f"--rate and --duration: expected positive numbers, got {args.rate}, {args.duration}")
     n_procs = min(args.procs, args.robots)
-    print(f"bench_comms: loopback, hub in its own process; cpu count {os.cpu_count()} "
-          "(shared machine: timings are noisy)")
+    print(f"bench_comms: loopback, hub in its own process; cpu count {os.cpu_count()}; "
+          f"load average at start {load_average()} (shared machine: timings are noisy)")
     hub, address = start_hub()
     try:
         from comms import HubClient
-        with HubClient(address, 10_000) as other:    # one neighbour for the 1-robot fetch
+        with HubClient(address, 10_000) as other:    # one neighbour for the 1-robot updates
             other.publish(np.ones(STATE_DIM))
-            res = run_scenario(address, 1, 1, 0.0, None, args.n1)
-        p1 = report("1 robot, back to back", res, "p50 <= 1 ms")
-        res = run_scenario(address, args.robots, n_procs, args.rate, args.duration, None, args.aligned)
-        pn = report(f"{args.robots} robots @ {args.rate:g} Hz for {args.duration:g} s in {n_procs} "
-                    f"process(es), {'aligned' if args.aligned else 'spread'} phases", res, "p99 <= 10 ms")
+            one = in_processes([("one", (address, args.n1, 200))], 300)[0]
+        many = {p: [] for p in PATHS}
+        for k in range(args.rounds):
+            for p in PATHS:
+                print(f"[round {k + 1}/{args.rounds}] {args.robots} robots, {p} ...", flush=True)
+                many[p].append(run_many(address, p, args.robots, n_procs, args.rate,
+                                        args.duration, args.aligned))
     finally:
         hub.terminate()
         hub.wait(10)
-    ok1, okn = np.percentile(p1, 50) <= 1.0, np.percentile(pn, 99) <= 10.0
-    print(f"\n1 robot p50 goal {'met' if ok1 else 'NOT met'}; "
-          f"{args.robots} robots p99 goal {'met' if okn else 'NOT met'}")
+
+    print(f"\n1 robot, back to back, {args.n1} updates per path in alternating blocks "
+          "(one neighbour on the hub):")
+    for p in PATHS:
+        print(f" {p}:")
+        print_latency("update", one[p]["total"])
+        if p == "unary":
+            print_latency("  publish", one[p]["publish"])
+            print_latency("  fetch", one[p]["fetch"])
+
+    print(f"\n{args.robots} robots @ {args.rate:g} Hz, {args.rounds} x {args.duration:g} s per path "
+          f"in {n_procs} process(es), {'aligned' if args.aligned else 'spread'} phases:")
+    summary = {}
+    for p in PATHS:
+        total = np.concatenate([r["total"] for run in many[p] for r in run.values()])
+        errors = sum(r["errors"] for run in many[p] for r in run.values())
+        lost = checked = 0
+        for run in many[p]:
+            a, b = lost_updates(run)
+            lost, checked = lost + a, checked + b
+        seen = sorted({len(r["reads"][-1][2]) for run in many[p] for r in run.values() if r["reads"]})
+        print(f" {p}: {total.size} updates, {errors} failed calls, {lost} stale replies of "
+              f"{checked} checked, neighbours seen at the end {seen}")
+        print_latency("update", total)
+        if p == "unary":
+            for part in ("publish", "fetch"):
+                print_latency(f"  {part}", np.concatenate([r[part] for run in many[p] for r in run.values()]))
+        summary[p] = (stats(one[p]["total"])[0], *stats(total)[:2], lost + errors)
+
+    print(f"\nsummary (load average at end {load_average()}):")
+    print(f"  {'':34s} {'unary':>9s} {'stream':>9s}   stream/unary")
+    rows = [("1 robot p50 (ms)", 0), (f"{args.robots} robots p50 (ms)", 1), (f"{args.robots} robots p99 (ms)", 2)]
+    for label, i in rows:
+        u, s = summary["unary"][i], summary["stream"][i]
+        print(f"  {label:34s} {u:9.3f} {s:9.3f}   {s / u:.2f}")
+    ratio = {p: summary[p][2] / summary[p][0] for p in PATHS}
+    print(f"  {f'p99({args.robots} robots) / p50(1 robot)':34s} {ratio['unary']:9.1f} {ratio['stream']:9.1f}")
+    print(f"  {'lost updates (stale + failed)':34s} {summary['unary'][3]:9d} {summary['stream'][3]:9d}")
+    for p in PATHS:
+        ok_ratio = ratio[p] <= 10 and summary[p][3] == 0
+        print(f"  {p}: ratio <= 10 with zero lost updates {'met' if ok_ratio else 'NOT met'}; "
+              f"p99 <= 10 ms {'met' if summary[p][2] <= 10 else 'NOT met'}")
     return 0
 
 
