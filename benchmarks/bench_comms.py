@@ -28,6 +28,13 @@ Latency = wall time of one robot update in the robot's process (perf_counter):
 publish() + fetch() for unary (also split into the two), exchange() for the
 stream. Prints p50 / p99 / max in ms.
 
+CPU per update: CPU time (user + system) that the hub process (from
+/proc/<pid>/stat) and the robot's process (time.process_time) spent per
+update: in the 1-robot scenario block by block, in the N-robot scenario over
+whole rounds (which include each robot's subscribe). Less noisy than latency
+on a shared machine: it is what each path costs, where latency also holds
+the waits for a core.
+
 Lost updates: every robot logs when each of its updates was acknowledged
 (CLOCK_MONOTONIC, shared by all processes on Linux) and which sequence of
 every other robot each reply held. A reply read after robot j's update s was
@@ -42,6 +49,7 @@ other work: the load average is printed with the figures.
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing as mp
 import os
 import pathlib
@@ -91,8 +99,7 @@ def robot_loop(address, robot_id, path, rate_hz, t_start, duration_s, phase):
            "t_leave": float("inf")}
     period = 1.0 / rate_hz
     t_start += phase * period
-    while time.monotonic() < t_start:                 # every robot starts at its phase
-        time.sleep(0.001)
+    time.sleep(max(0.0, t_start - time.monotonic()))  # every robot starts at its phase
     k = 0
     while time.monotonic() < t_start + duration_s:
         state[1] = k
@@ -114,12 +121,14 @@ def robot_loop(address, robot_id, path, rate_hz, t_start, duration_s, phase):
     return out
 
 
-def one_robot_loop(address, n_per_path, block):
-    """One robot, back to back, alternating blocks of `block` updates per path."""
+def one_robot_loop(address, n_per_path, block, hub_pid):
+    """One robot, back to back, alternating blocks of `block` updates per path.
+
+    Also sums, per path, the CPU seconds of the hub process and of this one."""
     from comms import HubClient
     client = HubClient(address, 1, deadline_s=2.0)
     state = np.zeros(STATE_DIM)
-    out = {p: {"total": [], "publish": [], "fetch": []} for p in PATHS}
+    out = {p: {"total": [], "publish": [], "fetch": [], "hub_cpu": 0.0, "cpu": 0.0} for p in PATHS}
     for _ in range(10):                               # warm up both (the stream opens here)
         for p in PATHS:
             update(client, p, state)
@@ -127,22 +136,28 @@ def one_robot_loop(address, n_per_path, block):
     while done < n_per_path:
         n = min(block, n_per_path - done)
         for p in PATHS:
+            hub_cpu0, cpu0 = cpu_seconds(hub_pid), time.process_time()
             for _ in range(n):
                 _, _, t_pub, t_fet = update(client, p, state)
                 out[p]["total"].append(1e3 * (t_pub + t_fet))
                 out[p]["publish"].append(1e3 * t_pub)
                 out[p]["fetch"].append(1e3 * t_fet)
+            out[p]["hub_cpu"] += cpu_seconds(hub_pid) - hub_cpu0
+            out[p]["cpu"] += time.process_time() - cpu0
         done += n
     client.close()
     return out
 
 
 def process_worker(task, args, queue):
-    """Run one robot (one_robot_loop) or several robot threads (robot_loop), send the results."""
+    """Run one robot (one_robot_loop) or several robot threads (robot_loop), send the results
+    (for robot threads: ({robot_id: robot_loop's dict}, CPU seconds of this process))."""
     if task == "one":
         queue.put(one_robot_loop(*args))
         return
     address, robot_ids, phases, path, rate_hz, t_start, duration_s = args
+    __import__("comms")                               # imported before the CPU clock starts
+    cpu0 = time.process_time()
     results = {}
     threads = [threading.Thread(target=lambda rid=rid, ph=ph: results.__setitem__(
         rid, robot_loop(address, rid, path, rate_hz, t_start, duration_s, ph)))
@@ -151,7 +166,7 @@ def process_worker(task, args, queue):
         t.start()
     for t in threads:
         t.join()
-    queue.put(results)
+    queue.put((results, time.process_time() - cpu0))
 
 
 def in_processes(jobs, timeout_s):
@@ -181,8 +196,19 @@ def start_hub():
     return proc, m.group(1)
 
 
+def cpu_seconds(pid):
+    """User + system CPU time that process ``pid`` has used so far (s); nan without /proc."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()   # fields from the 3rd on (state, ...)
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")   # utime + stime
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
 def run_many(address, path, n_robots, n_procs, rate_hz, duration_s, aligned):
-    """N robots at rate_hz for duration_s; returns {robot_id: robot_loop's dict}."""
+    """N robots at rate_hz for duration_s; returns ({robot_id: robot_loop's dict},
+    CPU seconds of all robot processes)."""
     groups = [list(range(1 + p, n_robots + 1, n_procs)) for p in range(n_procs)]
     t_start = time.monotonic() + 3.0 + 0.1 * n_procs  # time for every process to import and connect
     # Robots' clocks are independent: by default their cycles are spread evenly
@@ -191,10 +217,11 @@ def run_many(address, path, n_robots, n_procs, rate_hz, duration_s, aligned):
     phase = lambda rid: 0.0 if aligned else (rid - 1) / n_robots  # noqa: E731
     jobs = [("many", (address, ids, [phase(i) for i in ids], path, rate_hz, t_start, duration_s))
             for ids in groups]
-    results = {}
-    for part in in_processes(jobs, 120 + duration_s):
+    results, cpu = {}, 0.0
+    for part, part_cpu in in_processes(jobs, 120 + duration_s):
         results.update(part)
-    return results
+        cpu += part_cpu
+    return results, cpu
 
 
 def lost_updates(results):
@@ -242,7 +269,7 @@ def main(argv=None):
     parser.add_argument("--robots", type=int, default=20)
     parser.add_argument("--rate", type=float, default=20.0, help="Hz per robot")
     parser.add_argument("--duration", type=float, default=5.0, help="s of one N-robot round")
-    parser.add_argument("--rounds", type=int, default=2, help="N-robot rounds per path (alternating)")
+    parser.add_argument("--rounds", type=int, default=3, help="N-robot rounds per path (alternating)")
     parser.add_argument("--procs", type=int, default=4,
                         help="processes the N robots are spread over (default 4)")
     parser.add_argument("--aligned", action="store_true",
@@ -261,13 +288,18 @@ def main(argv=None):
         from comms import HubClient
         with HubClient(address, 10_000) as other:    # one neighbour for the 1-robot updates
             other.publish(np.ones(STATE_DIM))
-            one = in_processes([("one", (address, args.n1, 200))], 300)[0]
+            one = in_processes([("one", (address, args.n1, 200, hub.pid))], 300)[0]
         many = {p: [] for p in PATHS}
+        cpu = {p: {"hub": 0.0, "robots": 0.0} for p in PATHS}   # CPU s over all rounds
         for k in range(args.rounds):
             for p in PATHS:
                 print(f"[round {k + 1}/{args.rounds}] {args.robots} robots, {p} ...", flush=True)
-                many[p].append(run_many(address, p, args.robots, n_procs, args.rate,
-                                        args.duration, args.aligned))
+                hub_cpu0 = cpu_seconds(hub.pid)
+                run, robots_cpu = run_many(address, p, args.robots, n_procs, args.rate,
+                                           args.duration, args.aligned)
+                many[p].append(run)
+                cpu[p]["hub"] += cpu_seconds(hub.pid) - hub_cpu0
+                cpu[p]["robots"] += robots_cpu
     finally:
         hub.terminate()
         hub.wait(10)
@@ -280,6 +312,8 @@ def main(argv=None):
         if p == "unary":
             print_latency("  publish", one[p]["publish"])
             print_latency("  fetch", one[p]["fetch"])
+        print(f"    CPU per update: hub {1e3 * one[p]['hub_cpu'] / args.n1:.3f} ms, "
+              f"robot process {1e3 * one[p]['cpu'] / args.n1:.3f} ms")
 
     print(f"\n{args.robots} robots @ {args.rate:g} Hz, {args.rounds} x {args.duration:g} s per path "
           f"in {n_procs} process(es), {'aligned' if args.aligned else 'spread'} phases:")
@@ -295,20 +329,29 @@ def main(argv=None):
         print(f" {p}: {total.size} updates, {errors} failed calls, {lost} stale replies of "
               f"{checked} checked, neighbours seen at the end {seen}")
         print_latency("update", total)
+        per_round = [stats(np.concatenate([r["total"] for r in run.values()]))[:2] for run in many[p]]
+        print("    rounds (p50/p99 ms): " + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in per_round))
         if p == "unary":
             for part in ("publish", "fetch"):
                 print_latency(f"  {part}", np.concatenate([r[part] for run in many[p] for r in run.values()]))
-        summary[p] = (stats(one[p]["total"])[0], *stats(total)[:2], lost + errors)
+        summary[p] = (stats(one[p]["total"])[0], *stats(total)[:2], lost + errors,
+                      1e3 * cpu[p]["hub"] / total.size, 1e3 * cpu[p]["robots"] / total.size,
+                      1e3 * one[p]["hub_cpu"] / args.n1, 1e3 * one[p]["cpu"] / args.n1)
+        print(f"    CPU per update: hub {summary[p][4]:.3f} ms, robot processes {summary[p][5]:.3f} ms")
 
     print(f"\nsummary (load average at end {load_average()}):")
-    print(f"  {'':34s} {'unary':>9s} {'stream':>9s}   stream/unary")
-    rows = [("1 robot p50 (ms)", 0), (f"{args.robots} robots p50 (ms)", 1), (f"{args.robots} robots p99 (ms)", 2)]
+    print(f"  {'':40s} {'unary':>9s} {'stream':>9s}   stream/unary")
+    rows = [("1 robot p50 (ms)", 0), (f"{args.robots} robots p50 (ms)", 1),
+            (f"{args.robots} robots p99 (ms)", 2), ("1 robot: hub CPU per update (ms)", 6),
+            ("1 robot: robot's CPU per update (ms)", 7),
+            (f"{args.robots} robots: hub CPU per update (ms)", 4),
+            (f"{args.robots} robots: robots' CPU per update (ms)", 5)]
     for label, i in rows:
         u, s = summary["unary"][i], summary["stream"][i]
-        print(f"  {label:34s} {u:9.3f} {s:9.3f}   {s / u:.2f}")
+        print(f"  {label:40s} {u:9.3f} {s:9.3f}   {s / u:.2f}")
     ratio = {p: summary[p][2] / summary[p][0] for p in PATHS}
-    print(f"  {f'p99({args.robots} robots) / p50(1 robot)':34s} {ratio['unary']:9.1f} {ratio['stream']:9.1f}")
-    print(f"  {'lost updates (stale + failed)':34s} {summary['unary'][3]:9d} {summary['stream'][3]:9d}")
+    print(f"  {f'p99({args.robots} robots) / p50(1 robot)':40s} {ratio['unary']:9.1f} {ratio['stream']:9.1f}")
+    print(f"  {'lost updates (stale + failed)':40s} {summary['unary'][3]:9d} {summary['stream'][3]:9d}")
     for p in PATHS:
         ok_ratio = ratio[p] <= 10 and summary[p][3] == 0
         print(f"  {p}: ratio <= 10 with zero lost updates {'met' if ok_ratio else 'NOT met'}; "
