@@ -29,10 +29,10 @@ N_CLIENTS, RATE_HZ, STATE_DIM = 20, 20.0, 6
 class Robot(threading.Thread):
     """Publish then fetch (or exchange) every 1/RATE_HZ s; log acks and fetches with their times."""
 
-    def __init__(self, address, robot_id, t_end, stream):
+    def __init__(self, address, robot_id, stream):
         super().__init__(daemon=True)
         self.client = HubClient(address, robot_id, deadline_s=1.0, stream=stream)
-        self.t_end, self.stream = t_end, stream
+        self.t_end, self.stream = None, stream       # set when the run starts
         self.acks = []          # (t_ack, hub_id, sequence) of accepted publishes
         self.fetches = []       # (t_start, hub_id, {robot_id: sequence})
         self.unavailable = 0    # calls that failed while the hub was down
@@ -69,9 +69,12 @@ class Robot(threading.Thread):
 def run_load(duration_s, restart_at_s, stream):
     server = HubServer("127.0.0.1:0", state_dim=STATE_DIM, timeout_s=2.0, max_workers=8).start()
     address, first_hub = f"127.0.0.1:{server.port}", server.hub_id
+    robots = [Robot(address, i, stream) for i in range(1, N_CLIENTS + 1)]
+    # The clock starts once every client has subscribed: on a busy machine the
+    # 20 subscribes alone can take seconds, which would eat the run.
     t_start = time.monotonic()
-    robots = [Robot(address, i, t_start + duration_s, stream) for i in range(1, N_CLIENTS + 1)]
     for r in robots:
+        r.t_end = t_start + duration_s
         r.start()
     time.sleep(max(0.0, t_start + restart_at_s - time.monotonic()))
     server.stop(grace_s=0.0)
