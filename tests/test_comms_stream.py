@@ -32,10 +32,15 @@ def make_hub(timeout_s, **options):
                      **options).start()
 
 
+# Entries that must not expire live 60 s: on a starved machine one call can
+# take 50 ms, and a test's hundred calls then outlast a 5 s time-out.
+LONG_S = 60.0
+
+
 @pytest.fixture
 def hub():
-    """Entries live 5 s: nothing expires unless a test waits for it."""
-    server = make_hub(5.0)
+    """Nothing expires unless a test waits for it."""
+    server = make_hub(LONG_S)
     yield server
     server.stop()
 
@@ -91,7 +96,7 @@ def test_exchange_publishes_and_returns_the_others_latest(hub):
         s = others[1]
         np.testing.assert_array_equal(s.state, [1.0, 2.0, 3.0])
         assert s.state.dtype == np.float64 and s.state.shape == (3,)
-        assert s.sequence == 1 and s.stamp == 10.0 and 0 <= s.age_s < 5.0
+        assert s.sequence == 1 and s.stamp == 10.0 and 0 <= s.age_s < LONG_S
         assert sorted(c.exchange([7.0, 8.0, 9.0])) == [1, 2]
         # exchange and publish share one sequence; the reply is read after storing
         assert a.publish([1.5, 0.0, 0.0]) and a.sequence == 2
@@ -172,7 +177,7 @@ def test_client_checks_exchange_input_before_sending(hub):
 
 
 def test_bad_messages_on_a_stream_get_a_status_and_change_nothing():
-    hub = make_hub(5.0)          # not the fixture: its stop() must not hang the suite if this fails
+    hub = make_hub(LONG_S)       # not the fixture: its stop() must not hang the suite if this fails
     try:
         check_bad_messages_on_a_stream(hub)
     finally:
@@ -271,7 +276,7 @@ def test_refusals_reach_the_client_as_hub_errors(short_hub):
 
 
 def test_stream_limit_is_max_robots():
-    with make_hub(5.0, max_robots=2) as hub:
+    with make_hub(LONG_S, max_robots=2) as hub:
         a, b = HubClient(addr(hub), 1), HubClient(addr(hub), 2)
         a.exchange([1.0, 1.0, 1.0]), b.exchange([2.0, 2.0, 2.0])
         stub = hub_pb2_grpc.HubStub(grpc.insecure_channel(addr(hub)))
@@ -307,14 +312,14 @@ class StallingHub(HubServer):
 
 
 def test_a_late_reply_fails_within_the_deadline_and_is_never_taken_for_the_next():
-    with StallingHub("127.0.0.1:0", state_dim=3, timeout_s=5.0) as hub:
-        a = HubClient(addr(hub), 1, deadline_s=0.3)
+    with StallingHub("127.0.0.1:0", state_dim=3, timeout_s=LONG_S) as hub:
+        a = HubClient(addr(hub), 1, deadline_s=1.0)
         b = HubClient(addr(hub), 2)
         b.exchange([1.0, 1.0, 1.0])
         assert a.exchange([0.0, 0.0, 0.0])[2].state[0] == 1.0
         hub.stall.set()
         t0 = time.monotonic()
-        with pytest.raises(HubUnavailable, match="did not answer Exchange within 0.3 s"):
+        with pytest.raises(HubUnavailable, match="did not answer Exchange within 1 s"):
             a.exchange([0.0, 0.0, 0.0])
         assert time.monotonic() - t0 < 5.0                       # bounded, not stuck
         hub.stall.clear()
