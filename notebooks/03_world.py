@@ -34,6 +34,7 @@ import numpy as np
 
 import sim
 from sim.baseline import GreedyBaseline, run_episode
+from sim.render import draw
 from sim.world import CMD_HIGH, World, world_to_body
 
 CI = os.environ.get("MULTIENTITY_CI") == "1"
@@ -115,7 +116,7 @@ obs = env_map.reset_to([[0.0, 0.0]], [0.5], [[10.0, 0.0]],
                        walls=[(1.0, -3.0, 1.4, 1.0), (-2.0, 1.2, 0.5, 1.5)])
 m = obs["local"][0, 6:].reshape(29, 19)
 fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-env_map.world.draw(axes[0], show_map=0, stride=1)
+draw(env_map.world, axes[0], show_map=0, stride=1)
 axes[0].set_xlim(-3, 3)
 axes[0].set_ylim(-3, 3)
 axes[0].set_title("world frame: robot, walls, map points")

@@ -82,7 +82,8 @@ from __future__ import annotations
 import numpy as np
 
 from .navigation import _count_range
-from .world import CMD_HIGH, CMD_LOW, World, save_gif, write_in_body_frames
+from .render import draw, save_gif
+from .world import CMD_HIGH, CMD_LOW, World, write_in_body_frames
 
 DEFAULT_SCALES = {"progress": 1.0, "tracking": 2.0, "termination": 10.0, "collision": -5.0,
                   "action": -0.01}
@@ -366,7 +367,7 @@ class CentroidEnv:
                             fps=int(round(1 / self.dt)), title="centroid")
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 6))
-        self.world.draw(ax, goals=self.goal[None, :])
+        draw(self.world, ax, goals=self.goal[None, :])
         if self._snaps:
             trail = np.stack([sn["robot_pos"].mean(0) for sn in self._snaps])
             ax.plot(trail[:, 0], trail[:, 1], color="red", lw=1)

@@ -75,8 +75,9 @@ import functools
 import numpy as np
 
 from .geodesic import GeodesicField
+from .render import draw, save_gif
 from .terrains import BUILDERS, CURRICULUM
-from .world import ROBOT_SIZE, World, body_to_world, local_map_offsets, save_gif, write_in_body_frames
+from .world import ROBOT_SIZE, World, body_to_world, local_map_offsets, write_in_body_frames
 
 TERRAINS = tuple(BUILDERS)
 MAP_MODES = {"coarse": 2, "full": 1, "none": 0}
@@ -577,8 +578,8 @@ class NavigationEnv:
                             fps=int(round(1 / self.dt)), title=self.current_terrain)
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 6))
-        self.world.draw(ax, goals=self.goals, reached=self.reached, show_map=show_map,
-                        stride=max(self.map_stride, 1))
+        draw(self.world, ax, goals=self.goals, reached=self.reached, show_map=show_map,
+             stride=max(self.map_stride, 1))
         if self._snaps:
             trail = np.stack([sn["robot_pos"] for sn in self._snaps])
             for r in range(self.n_agents):
