@@ -24,18 +24,23 @@ episode (0.05 m cells) so the robot's local occupancy map -- the paper's
 4.35 m x 2.85 m height scan, sampled on a 0.15 m grid of 29 x 19 points -- is
 a vectorised NumPy lookup, not thousands of pymunk queries.
 
-Speed. Body states are read and commands written with ``pymunk.batch`` bulk
-get/set (MEASURED.md: ~3x faster than attribute access). Reproducibility:
-a world built from the same inputs and stepped with the same commands is
-bit-for-bit identical; tasks rebuild a fresh World on every reset.
+Speed. pymunk steps a few bodies in microseconds, so the Python around it is
+what a user waits for: states are read and written in bulk (:mod:`sim.pymunk_calls`),
+and :func:`step_worlds` steps many worlds with one pass of NumPy over all their
+robots. Reproducibility: the same inputs and commands give bit-identical worlds,
+alone or in a batch; tasks rebuild a fresh World on every reset. Drawing: :mod:`sim.render`.
 """
 
 from __future__ import annotations
 
+import functools
+from itertools import accumulate
+
 import numpy as np
 import pymunk
 import pymunk.batch as pb
-from pymunk._chipmunk import lib as _cp                # the C library pymunk.Space.step calls
+
+from .pymunk_calls import space_calls
 
 DT = 0.02                                   # physics step (s), 50 Hz
 G = 9.81                                    # m/s^2
@@ -50,12 +55,6 @@ MAP_NX, MAP_NY = 29, 19                     # 29 * 0.15 = 4.35 m, 19 * 0.15 = 2.
 RASTER_RES = 0.05                           # wall raster cell (m)
 
 WALL, ROBOT, BOX, BALL = 1, 2, 3, 4         # collision types
-
-_F = pb.BodyFields
-_STATE = _F.POSITION | _F.ANGLE | _F.VELOCITY | _F.ANGULAR_VELOCITY
-_VEL = _F.VELOCITY | _F.ANGULAR_VELOCITY
-_A = pb.ArbiterFields
-_ARB = _A.BODY_A_ID | _A.BODY_B_ID | _A.CONTACT_COUNT
 
 
 def rot(yaw):
@@ -103,6 +102,24 @@ def clip_command(cmd):
     return np.clip(cmd, CMD_LOW, CMD_HIGH)
 
 
+def position_commands(pos, yaw, targets, kp, kp_yaw, turn_radius):
+    """The controller of :meth:`World.set_position_targets`: body-frame ``(vx, vy, yaw_rate)`` (R, 3).
+
+    pos (R, 2) m, yaw (R,) rad, targets (R, 2) m, world frame; gains floats or (R,) arrays.
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    dx, dy = targets[:, 0] - pos[:, 0], targets[:, 1] - pos[:, 1]
+    ex, ey = c * dx + s * dy, c * dy - s * dx                     # target in the body frame
+    vx, vy = kp * ex, kp * ey
+    scale = np.minimum(np.minimum(CMD_HIGH[0] / (np.abs(vx) + 1e-12),
+                                  CMD_HIGH[1] / (np.abs(vy) + 1e-12)), 1.0)
+    wz = np.clip(kp_yaw * np.arctan2(ey, ex), CMD_LOW[2], CMD_HIGH[2])
+    wz[ex * ex + ey * ey <= turn_radius * turn_radius] = 0.0
+    cmd = np.empty((len(wz), 3))
+    cmd[:, 0], cmd[:, 1], cmd[:, 2] = vx * scale, vy * scale, wz
+    return cmd
+
+
 def local_map_offsets(stride=1):
     """Body-frame sample points of the local map: (nx, ny, 2) m.
 
@@ -113,6 +130,9 @@ def local_map_offsets(stride=1):
     xs = np.arange(-(MAP_NX // 2), MAP_NX // 2 + 1, stride) * MAP_RES
     ys = np.arange(-(MAP_NY // 2), MAP_NY // 2 + 1, stride) * MAP_RES
     return np.stack(np.meshgrid(xs, ys, indexing="ij"), -1)
+
+
+_map_offsets = functools.lru_cache(maxsize=None)(local_map_offsets)     # shared: read only
 
 
 class World:
@@ -222,9 +242,8 @@ class World:
         self._padded = np.ones((nx + 2, ny + 2), dtype=bool)
         self._padded[1:-1, 1:-1] = self.raster
         self._padded_flat = self._padded.ravel()
-        self._offsets = {}
         buf = pb.Buffer()
-        pb.get_space_bodies(self.space, _F.BODY_ID, buf)
+        pb.get_space_bodies(self.space, pb.BodyFields.BODY_ID, buf)
         ids = list(memoryview(buf.int_buf()).cast("P"))
         row = {bid: k for k, bid in enumerate(ids)}
         self._n_bodies = len(ids)
@@ -239,10 +258,12 @@ class World:
         if self.ball is not None:
             self._kind[self.ball.id] = ("ball", 0)
         self._getbuf, self._setbuf, self._arbbuf = pb.Buffer(), pb.Buffer(), pb.Buffer()
-        self._rec = np.empty((self._n_bodies, 3))             # velocity records for bulk set (scratch)
+        self._calls = space_calls(self.space, self.dt, self._setbuf, self._getbuf, self._arbbuf)
+        self._rec = np.empty((self._n_bodies, 3))  # velocity records of the bulk set (step_worlds scratch)
         R = len(self.robots)
-        self._cmd = np.zeros((R, 3))
+        self._cmd = np.zeros((R, 3))               # body-frame velocity commands; stale while tracking targets
         self._targets = None                       # world-frame position targets (R, 2) or None
+        self.box_yaw, self.box_pos, self.box_vel = np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2))
         self.time = 0.0
         self.clear_contacts()
         self._read_state()
@@ -273,75 +294,31 @@ class World:
             raise ValueError(f"targets_w must be finite with shape ({len(self.robots)}, 2), got {t.shape}")
         self._targets, self._gains = t, (float(kp), float(kp_yaw), float(turn_radius))
 
-    def _position_control(self):
-        kp, kp_yaw, turn = self._gains
-        c, s = np.cos(self.robot_yaw), np.sin(self.robot_yaw)
-        dx, dy = self._targets[:, 0] - self.robot_pos[:, 0], self._targets[:, 1] - self.robot_pos[:, 1]
-        ex, ey = c * dx + s * dy, c * dy - s * dx                     # target in the body frame
-        vx, vy = kp * ex, kp * ey
-        scale = np.minimum(np.minimum(CMD_HIGH[0] / (np.abs(vx) + 1e-12),
-                                      CMD_HIGH[1] / (np.abs(vy) + 1e-12)), 1.0)
-        wz = np.clip(kp_yaw * np.arctan2(ey, ex), CMD_LOW[2], CMD_HIGH[2])
-        wz[ex * ex + ey * ey <= turn * turn] = 0.0
-        cmd = self._cmd
-        cmd[:, 0], cmd[:, 1], cmd[:, 2] = vx * scale, vy * scale, wz
-        return cmd
-
     def step(self, n=1):
         """Advance ``n`` physics steps of ``dt`` s, tracking the current commands/targets.
 
         Each physics step the body-frame command is rotated into the world frame
         (with the yaw the robot reaches at the end of the step) and given to its
-        control body.
+        control body. (:func:`step_worlds` of this world alone.)
         """
-        if not self._finalized:
-            raise ValueError("call finalize() before step()")
-        rows, R = self._ctrl_rows, len(self.robots)
-        if R and self._targets is not None:
-            self._position_control()
-        cmd = self._cmd
-        vx, vy, wz = cmd[:, 0].copy(), cmd[:, 1].copy(), cmd[:, 2].copy()   # held for the n steps
-        dwz, rec = self.dt * wz, self._rec
-        space = self.space
-        for _ in range(int(n)):
-            if R:
-                # rotate with the yaw at the end of this step (pymunk integrates velocity
-                # first): the body-frame velocity then equals the command in steady state
-                yaw = self._state[self._robot_rows, 0] + dwz
-                c, s = np.cos(yaw), np.sin(yaw)
-                rec[:] = self._state[:, 3:6]              # [vx, vy, omega] of every body, unchanged ...
-                rec[rows, 0] = c * vx - s * vy            # ... except the control bodies:
-                rec[rows, 1] = s * vx + c * vy            # body-frame command -> world frame
-                rec[rows, 2] = wz
-                self._setbuf.set_float_buf(rec.ravel())
-                pb.set_space_bodies(space, _VEL, self._setbuf)
-            if space.threaded or space._add_later or space._remove_later or space._post_step_callbacks \
-                    or space._bodies_to_check:
-                space.step(self.dt)                       # pymunk's wrapper: checks, deferred changes
-            else:
-                _cp.cpSpaceStep(space._space, self.dt)    # the same C step without the wrapper's ~1 us
-            self.time += self.dt
-            self._getbuf.clear()
-            pb.get_space_bodies(self.space, _STATE, self._getbuf)
-            self._state = np.frombuffer(self._getbuf.float_buf(), dtype=np.float64).reshape(
-                self._n_bodies, 6).copy()
-            self._record_contacts()
-        self._derive_state()
+        step_worlds([self], n)
 
     def _read_state(self):
-        self._getbuf.clear()
-        pb.get_space_bodies(self.space, _STATE, self._getbuf)
-        # layout [angle, x, y, vx, vy, omega] (pymunk.batch.get_body_layout), copied out of the buffer
-        self._state = np.frombuffer(self._getbuf.float_buf(), dtype=np.float64).reshape(self._n_bodies, 6).copy()
+        # rows [angle, x, y, vx, vy, omega] (sim.pymunk_calls.STATE), copied out of pymunk's buffer
+        self._state = np.frombuffer(self._calls.get_state(), dtype=np.float64).reshape(self._n_bodies, 6).copy()
         self._derive_state()
 
-    def _derive_state(self):
+    def _derive_state(self, r=None):
+        # r: the robots' rows of the state, if the caller has gathered them (step_worlds)
         s = self._state
-        r, b = s[self._robot_rows], s[self._box_rows]
+        r = s[self._robot_rows] if r is None else r
         self.robot_yaw, self.robot_pos, self.robot_vel, self.robot_omega = r[:, 0], r[:, 1:3], r[:, 3:5], r[:, 5]
-        self.box_yaw, self.box_pos, self.box_vel = b[:, 0], b[:, 1:3], b[:, 3:5]
+        if self.boxes:
+            b = s[self._box_rows]
+            self.box_yaw, self.box_pos, self.box_vel = b[:, 0], b[:, 1:3], b[:, 3:5]
         if self.ball is not None:
-            self.ball_pos, self.ball_vel = s[self._ball_row, 1:3], s[self._ball_row, 3:5]
+            ball = s[self._ball_row].copy()            # s may change in place at the next step
+            self.ball_pos, self.ball_vel = ball[1:3], ball[3:5]
 
     # ---- contacts -----------------------------------------------------------------
     def clear_contacts(self):
@@ -352,13 +329,16 @@ class World:
         self.contact_robot_box = np.zeros((R, B), dtype=bool)
 
     def _record_contacts(self):
-        self._arbbuf.clear()
-        pb.get_space_arbiters(self.space, _ARB, self._arbbuf)
-        ints = memoryview(self._arbbuf.int_buf()).cast("P")
-        for k in range(0, len(ints), 3):
-            if ints[k + 2] == 0:
-                continue
-            (ka, ia), (kb, ib) = self._kind.get(ints[k], ("?", 0)), self._kind.get(ints[k + 1], ("?", 0))
+        # the arbiter records of every physics step of the last step() call, each
+        # (body a id, body b id, contact count): a pair touching in any of them is flagged
+        buf = self._arbbuf.int_buf()
+        if not len(buf):
+            return
+        ints = memoryview(buf).cast("P")
+        pairs = {(a, b) for a, b, count in zip(ints[0::3], ints[1::3], ints[2::3]) if count}
+        self._arbbuf.clear()                           # empty for the next step() call
+        for a, b in pairs:
+            (ka, ia), (kb, ib) = self._kind.get(a, ("?", 0)), self._kind.get(b, ("?", 0))
             if kb == "robot":
                 (ka, ia), (kb, ib) = (kb, ib), (ka, ia)
             if ka != "robot":
@@ -374,16 +354,8 @@ class World:
     def occupied(self, points_w):
         """Wall occupancy at world points (..., 2) m -> (...) bool; outside the bounds counts as wall."""
         p = np.asarray(points_w, dtype=np.float64)
-        return self._lookup(p[..., 0], p[..., 1])
-
-    def _lookup(self, x, y):
-        # The padded raster has a one-cell wall border: clipping an index into it
-        # makes every point outside the bounds read as occupied.
-        xmin, ymin, _, _ = self.bounds
-        nx2, ny2 = self._padded.shape
-        i = np.clip(np.floor((x - xmin) * (1.0 / RASTER_RES)) + 1, 0, nx2 - 1).astype(np.intp)
-        j = np.clip(np.floor((y - ymin) * (1.0 / RASTER_RES)) + 1, 0, ny2 - 1).astype(np.intp)
-        return np.take(self._padded_flat, i * ny2 + j)
+        k = _raster_index(p[..., 0], p[..., 1], *self.bounds[:2], *self._padded.shape)
+        return np.take(self._padded_flat, k)
 
     def local_map(self, stride=1, pos=None, yaw=None):
         """Each robot's local occupancy map: (R, nx, ny) float (1 = wall), body frame.
@@ -394,16 +366,106 @@ class World:
         """
         pos = self.robot_pos if pos is None else np.asarray(pos, dtype=np.float64)
         yaw = self.robot_yaw if yaw is None else np.asarray(yaw, dtype=np.float64)
-        if stride not in self._offsets:
-            self._offsets[stride] = local_map_offsets(stride)
-        q = self._offsets[stride]                                       # (nx, ny, 2) body frame
-        c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
-        x = pos[:, 0, None, None] + c * q[..., 0] - s * q[..., 1]       # world frame (R, nx, ny)
-        y = pos[:, 1, None, None] + s * q[..., 0] + c * q[..., 1]
-        return self._lookup(x, y).astype(np.float64)
+        return _local_maps([self], [len(pos)], pos, yaw, stride)
 
     def snapshot(self):
         """Copy of the drawable state (for animations): dict of arrays."""
         return {"robot_pos": self.robot_pos.copy(), "robot_yaw": self.robot_yaw.copy(),
                 "box_pos": self.box_pos.copy(), "box_yaw": self.box_yaw.copy(),
                 "ball_pos": None if self.ball is None else self.ball_pos.copy()}
+
+
+# ---- stepping and sensing several worlds at once -----------------------------------
+def step_worlds(worlds, n=1):
+    """Advance each of several finalized worlds by ``n`` physics steps: :meth:`World.step` for a batch.
+
+    The NumPy work runs once over all worlds' robots, pymunk is called per world.
+    Every world ends bit for bit as after its own ``step(n)`` (the same element-wise arithmetic).
+    """
+    worlds = list(worlds)
+    if not all(w._finalized for w in worlds):
+        raise ValueError("call finalize() before step()")
+    if not worlds:
+        return
+    n_r = [len(w.robots) for w in worlds]
+    # Stacked: world k's bodies are rows b0[k]:b0[k+1] of the state S [angle, x, y, vx, vy, omega]
+    # (world frame), its robots rows r0[k]:r0[k+1] of cmd (body frame); robots/ctrl index the
+    # robots'/control bodies' rows of S. A world alone works on its own arrays.
+    b0, r0 = list(accumulate([w._n_bodies for w in worlds], initial=0)), list(accumulate(n_r, initial=0))
+    if len(worlds) == 1:
+        w = worlds[0]
+        S, robots, ctrl, cmd, rec = w._state, w._robot_rows, w._ctrl_rows, w._cmd, w._rec
+    else:
+        S = np.concatenate([w._state for w in worlds])
+        robots = np.concatenate([w._robot_rows + b for w, b in zip(worlds, b0)])
+        ctrl = np.concatenate([w._ctrl_rows + b for w, b in zip(worlds, b0)])
+        cmd = np.concatenate([w._cmd for w in worlds])
+        rec = np.empty((len(S), 3))             # velocity records of the bulk set
+    tracking = [w for w in worlds if w._targets is not None]
+    if tracking:                                # the position loop, once per call (10 Hz in the tasks)
+        sel = slice(None) if len(tracking) == len(worlds) else np.repeat([w in tracking for w in worlds], n_r)
+        gains = tracking[0]._gains              # (kp, kp_yaw, turn_radius), or one row per robot:
+        if any(w._gains != gains for w in tracking):
+            gains = np.repeat([w._gains for w in tracking], [len(w.robots) for w in tracking], axis=0).T
+        targets = np.concatenate([w._targets for w in tracking]) if len(tracking) > 1 else tracking[0]._targets
+        cmd[sel] = position_commands(S[robots[sel], 1:3], S[robots[sel], 0], targets, *gains)
+    vx, vy, wz = cmd.T                          # held for the n steps
+    dt = worlds[0].dt
+    dwz = (dt if all(w.dt == dt for w in worlds) else np.repeat([w.dt for w in worlds], n_r)) * wz
+    row = S.strides[0]                          # bytes per body: pymunk's state bytes go straight into S
+    work = []
+    for w, a, b in zip(worlds, b0, b0[1:]):
+        w._setbuf.set_float_buf(rec[a:b])
+        work.append((w, w._calls, len(w.robots) > 0, slice(a * row, b * row)))
+    S_bytes = memoryview(S).cast("B")
+    for _ in range(int(n)):
+        if len(robots):
+            # rotate with the yaw at the end of this step (pymunk integrates velocity
+            # first): the body-frame velocity then equals the command in steady state
+            yaw = S[robots, 0] + dwz
+            c, s = np.cos(yaw), np.sin(yaw)
+            rec[:] = S[:, 3:6]                   # [vx, vy, omega] of every body, unchanged ...
+            rec[ctrl, 0] = c * vx - s * vy       # ... except the control bodies:
+            rec[ctrl, 1] = s * vx + c * vy       # body-frame command -> world frame
+            rec[ctrl, 2] = wz
+        for w, calls, moving, span in work:
+            if moving:
+                calls.set_velocities()
+            calls.step()
+            w.time += w.dt
+            S_bytes[span] = calls.get_state()
+            calls.get_arbiters()                # appended; read (and cleared) after the n steps
+    robot_rows = S[robots]
+    for w, a, b, ra, rb in zip(worlds, b0, b0[1:], r0, r0[1:]):
+        w._state = S[a:b]                       # only ever changed in place by its own world's steps
+        w._record_contacts()
+        w._derive_state(robot_rows[ra:rb])
+
+
+def local_maps(worlds, stride=1):
+    """Every robot's local map, world by world: ``np.concatenate([w.local_map(stride) for w in worlds])``
+    bit for bit, computed at once. (sum R, nx, ny) float, 1 = wall, body frame."""
+    return _local_maps(worlds, [len(w.robots) for w in worlds], np.concatenate([w.robot_pos for w in worlds]),
+                       np.concatenate([w.robot_yaw for w in worlds]), stride)
+
+
+def _local_maps(worlds, counts, pos, yaw, stride):
+    # rows counts[k] of pos (., 2) m / yaw (.,) rad (world frame) look into world k's raster
+    q = _map_offsets(stride)                                        # (nx, ny, 2) body frame
+    c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
+    x = pos[:, 0, None, None] + c * q[..., 0] - s * q[..., 1]       # world frame (sum R, nx, ny)
+    y = pos[:, 1, None, None] + s * q[..., 0] + c * q[..., 1]
+    lims = ((*worlds[0].bounds[:2], *worlds[0]._padded.shape) if len(worlds) == 1 else    # or one row per point:
+            [np.repeat(v, counts)[:, None, None] for v in zip(*(w.bounds[:2] + w._padded.shape for w in worlds))])
+    k = _raster_index(x, y, *lims)
+    r0 = list(accumulate(counts, initial=0))
+    occ = [np.take(w._padded_flat, k[a:b]) for w, a, b in zip(worlds, r0, r0[1:])]
+    return (occ[0] if len(occ) == 1 else np.concatenate(occ)).astype(np.float64)
+
+
+def _raster_index(x, y, xmin, ymin, nx2, ny2):
+    # Flat index of points (x, y) m into a padded raster (nx2, ny2) (numbers or arrays broadcasting with x).
+    # Its one-cell wall border: clipping an index into it makes every point outside the bounds read as wall.
+    i = np.clip(np.floor((x - xmin) * (1.0 / RASTER_RES)) + 1, 0, nx2 - 1).astype(np.intp)
+    j = np.clip(np.floor((y - ymin) * (1.0 / RASTER_RES)) + 1, 0, ny2 - 1).astype(np.intp)
+    return i * ny2 + j

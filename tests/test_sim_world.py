@@ -158,3 +158,95 @@ def test_finalized_world_refuses_edits_and_bad_walls():
         w.add_robot(1, 1)
     with pytest.raises(ValueError, match="xmax > xmin"):
         World().add_wall(1, 0, 0, 1)
+
+
+# ---- batched stepping: bit for bit the per-world loop it replaced ---------------------------------
+def _scenes():
+    """Five small worlds: walls, robots close enough to collide, a box, a ball, one world without robots."""
+    specs = [dict(walls=[(2.0, -3.0, 2.3, 3.0)], robots=[(0.0, 0.0, 0.0), (1.0, 0.9, 0.3), (0.2, -1.0, -2.0)],
+                  box=(1.0, -2.0)),
+             dict(walls=[(-3.0, 1.5, 3.0, 1.8)], robots=[(0.0, 0.0, 1.2), (0.0, -1.0, -1.9)], ball=(0.5, 0.5)),
+             dict(walls=[], robots=[(0.0, 0.0, 0.5)]),
+             dict(walls=[(1.0, -2.0, 1.3, 2.0)], robots=[], ball=(0.0, 0.0)),
+             dict(walls=[(-0.5, 2.0, 0.5, 2.3)], robots=[(-1.0, 0.0, 0.0), (1.0, 0.0, np.pi), (0.0, 1.0, -1.6),
+                                                         (0.0, -1.0, 1.6)])]
+    worlds = []
+    for spec in specs:
+        w = World(bounds=(-6, -6, 6, 6))
+        for rect in spec["walls"]:
+            w.add_wall(*rect)
+        for r in spec["robots"]:
+            w.add_robot(*r)
+        if "box" in spec:
+            w.add_box(*spec["box"])
+        if "ball" in spec:
+            w.add_ball(*spec["ball"])
+        worlds.append(w.finalize())
+        if w.ball is not None:
+            w.ball.velocity = (3.0, -1.0)
+            w._read_state()
+    return worlds
+
+
+def _same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_step_worlds_is_bit_identical_to_the_per_world_loop(monkeypatch):
+    """step_worlds of a batch, each world's own step() and the per-world loop it replaced
+    (tests/sim_reference.py), also with pymunk's public API only (sim.pymunk_calls.PublicCalls),
+    leave every world with the same bits: state, poses, velocities, contacts, time."""
+    import sim.pymunk_calls
+    from sim.world import step_worlds
+    from sim_reference import reference_step
+
+    batched, alone, reference = _scenes(), _scenes(), _scenes()
+    monkeypatch.setattr(sim.pymunk_calls, "FAST", False)
+    public = _scenes()
+    monkeypatch.undo()
+    assert type(public[0]._calls) is sim.pymunk_calls.PublicCalls
+    assert type(batched[0]._calls) is (sim.pymunk_calls.FastCalls if sim.pymunk_calls.FAST
+                                       else sim.pymunk_calls.PublicCalls)
+    rng = np.random.default_rng(3)
+    touched = 0
+    for k in range(36):
+        n = (5, 1, 3)[k % 3]
+        for copies in zip(batched, alone, reference, public):
+            R = len(copies[0].robots)
+            if R == 0:
+                continue
+            w0 = copies[0]
+            if (k // 6 + len(w0.walls)) % 2:            # position targets (another gain on world 2) ...
+                targets = w0.robot_pos + rng.uniform(-2.5, 2.5, size=(R, 2))
+                kp = 1.5 if R == 1 else 2.0
+                for w in copies:
+                    w.set_position_targets(targets, kp=kp)
+            else:                                      # ... or velocity commands
+                cmd = rng.uniform(-3, 3, size=(R, 3))
+                for w in copies:
+                    w.set_velocity_commands(cmd)
+            if k % 2:
+                for w in copies:
+                    w.clear_contacts()
+        step_worlds(batched, n)
+        step_worlds(public[:3], n)                     # a mixed batch of tracking and velocity commands ...
+        step_worlds(public[3:], n)                     # ... and one without robots first
+        for w in alone:
+            w.step(n)
+        for w in reference:
+            reference_step(w, n)
+        for copies in zip(batched, alone, reference, public):
+            for w in copies[1:]:
+                for name in ("_state", "robot_pos", "robot_yaw", "robot_vel", "robot_omega", "box_pos", "box_yaw",
+                             "box_vel", "contact_robot_wall", "contact_robot_robot", "contact_robot_box"):
+                    assert _same_bits(getattr(w, name), getattr(copies[0], name)), (k, name)
+                if w.ball is not None:
+                    assert _same_bits(w.ball_pos, copies[0].ball_pos) and _same_bits(w.ball_vel, copies[0].ball_vel)
+                assert w.time == copies[0].time
+            touched += int(copies[0].contact_robot_wall.any() or copies[0].contact_robot_robot.any()
+                           or copies[0].contact_robot_box.any())
+    assert touched >= 10                               # contacts were exercised
+    with pytest.raises(ValueError, match="finalize"):
+        step_worlds([World()])
+    step_worlds([])                                    # nothing to do
