@@ -105,26 +105,48 @@ class GeodesicField:
 
     def distance(self, points):
         """Geodesic distance (m) from points (N, 2) to every target: (N, P)."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        nx, ny = self.shape
-        u = np.clip((pts[:, 0] - self.x0) / self.cell - 0.5, 0.0, nx - 1.0)
-        v = np.clip((pts[:, 1] - self.y0) / self.cell - 0.5, 0.0, ny - 1.0)
-        i0 = np.minimum(u.astype(np.intp), nx - 2) if nx > 1 else np.zeros(len(u), np.intp)
-        j0 = np.minimum(v.astype(np.intp), ny - 2) if ny > 1 else np.zeros(len(v), np.intp)
-        fu, fv = (u - i0)[None], (v - j0)[None]
-        i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
-        F = self._filled
-        corners = ((F[:, i0, j0], (1 - fu) * (1 - fv)), (F[:, i1, j0], fu * (1 - fv)),
-                   (F[:, i0, j1], (1 - fu) * fv), (F[:, i1, j1], fu * fv))
-        if not self._any_unreachable:
-            d = sum(w * f for f, w in corners)
-        else:                                     # blend the reachable corners only, weights renormalised
-            num = sum(np.where(np.isnan(f), 0.0, w * f) for f, w in corners)
-            den = sum(np.where(np.isnan(f), 0.0, w + 0.0 * f) for f, w in corners)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                d = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
-        d = d.T                                                                  # (N, P)
-        if np.isnan(d).any():                     # unreachable: large but finite, still decreasing with distance
-            euclid = np.hypot(*(pts[:, None, :] - self.targets[None, :, :]).transpose(2, 0, 1))
-            d = np.where(np.isnan(d), 1e3 + euclid, d)
-        return d
+        return distances([self], [points])[0]
+
+
+def distances(fields, points):
+    """:meth:`GeodesicField.distance` of several fields at once: one (N_k, P_k) array (m) per field.
+
+    ``points[k] (N_k, 2)`` m are looked up in ``fields[k]``. Bit for bit the
+    fields' own results: the same element-wise arithmetic, laid out over
+    every (point, target) pair of every field at once.
+    """
+    pts = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in points]
+    n_pt, n_tg = [len(p) for p in pts], [len(f.targets) for f in fields]
+    n_pair = [n * p for n, p in zip(n_pt, n_tg)]
+    if not sum(n_pair):
+        return [np.zeros((n, p)) for n, p in zip(n_pt, n_tg)]
+
+    def per_pair(values):                # one value per field -> one per (point, target) pair
+        return np.repeat(values, n_pair)
+    # pairs field by field, (point, target) in C order: pair q is point pt[q], target tg[q]
+    pt = np.repeat(np.concatenate(pts), np.repeat(n_tg, n_pt), axis=0)                 # (Q, 2)
+    q0 = np.repeat(np.cumsum([0] + n_pair[:-1]), n_pair)                              # each field's first pair
+    tg = (np.arange(len(pt)) - q0) % per_pair(n_tg)                                   # target index
+    nx, ny = per_pair([f.shape[0] for f in fields]), per_pair([f.shape[1] for f in fields])
+    x0, y0, cell = (per_pair([getattr(f, k) for f in fields]) for k in ("x0", "y0", "cell"))
+    u = np.clip((pt[:, 0] - x0) / cell - 0.5, 0.0, nx - 1.0)
+    v = np.clip((pt[:, 1] - y0) / cell - 0.5, 0.0, ny - 1.0)
+    i0 = np.where(nx > 1, np.minimum(u.astype(np.intp), nx - 2), 0)
+    j0 = np.where(ny > 1, np.minimum(v.astype(np.intp), ny - 2), 0)
+    fu, fv = u - i0, v - j0
+    i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
+    ci, cj = np.stack([i0, i1, i0, i1]), np.stack([j0, j0, j1, j1])                # (4, Q) corner cells
+    lo = np.cumsum([0] + n_pair)
+    F = np.concatenate([fl._filled[tg[a:b], ci[:, a:b], cj[:, a:b]] for fl, a, b in zip(fields, lo, lo[1:])], 1)
+    corners = ((F[0], (1 - fu) * (1 - fv)), (F[1], fu * (1 - fv)), (F[2], (1 - fu) * fv), (F[3], fu * fv))
+    d = sum(w * f for f, w in corners)
+    if any(fl._any_unreachable for fl in fields):   # blend the reachable corners only, weights renormalised
+        num = sum(np.where(np.isnan(f), 0.0, w * f) for f, w in corners)
+        den = sum(np.where(np.isnan(f), 0.0, w + 0.0 * f) for f, w in corners)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            blend = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+        d = np.where(per_pair([fl._any_unreachable for fl in fields]), blend, d)
+    if np.isnan(d).any():                     # unreachable: large but finite, still decreasing with distance
+        t = np.concatenate([fl.targets for fl in fields])[tg + per_pair(np.cumsum([0] + n_tg[:-1]))]
+        d = np.where(np.isnan(d), 1e3 + np.hypot(pt[:, 0] - t[:, 0], pt[:, 1] - t[:, 1]), d)
+    return [d[a:b].reshape(n, p) for a, b, n, p in zip(lo, lo[1:], n_pt, n_tg)]

@@ -71,13 +71,15 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
 from __future__ import annotations
 
 import functools
+from itertools import accumulate
 
 import numpy as np
 
-from .geodesic import GeodesicField
+from .geodesic import GeodesicField, distances
 from .render import draw, save_gif
 from .terrains import BUILDERS, CURRICULUM
 from .world import ROBOT_SIZE, World, body_to_world, local_map_offsets, write_in_body_frames
+from .world import local_maps, step_worlds
 
 TERRAINS = tuple(BUILDERS)
 MAP_MODES = {"coarse": 2, "full": 1, "none": 0}
@@ -137,17 +139,18 @@ def greedy_matching(dist, robot_live, goal_open):
     """
     E, R, G = dist.shape
     out = np.full((E, R), -1, dtype=np.intp)
-    for e in range(E):
-        D = np.where(robot_live[e][:, None] & goal_open[e][None, :], dist[e], np.inf)
-        if not np.isfinite(D).any():
-            continue
-        Dm = D.copy()
-        for _ in range(min(int(robot_live[e].sum()), int(goal_open[e].sum()))):
-            r, g = np.unravel_index(np.argmin(Dm), Dm.shape)
-            out[e, r] = g
-            Dm[r, :], Dm[:, g] = np.inf, np.inf
-        for r in np.flatnonzero((out[e] < 0) & robot_live[e]):
-            out[e, r] = int(np.argmin(D[r]))
+    D = np.where(robot_live[:, :, None] & goal_open[:, None, :], dist, np.inf)
+    has = np.isfinite(D).reshape(E, -1).any(1)                  # envs with something to match
+    pairs = np.where(has, np.minimum(robot_live.sum(1), goal_open.sum(1)), 0)
+    Dm, envs = D.copy(), np.arange(E)
+    for k in range(int(pairs.max(initial=0))):                  # round k pairs one robot in each env
+        e = envs[k < pairs]
+        rg = np.argmin(Dm[e].reshape(len(e), -1), axis=1)       # first minimum, row-major
+        r, g = rg // G, rg % G
+        out[e, r] = g
+        Dm[e, r, :], Dm[e, :, g] = np.inf, np.inf
+    left = (out < 0) & robot_live & has[:, None]
+    out[left] = np.argmin(D, axis=2)[left]
     return out
 
 
@@ -473,27 +476,6 @@ class NavigationEnv:
         A = self.n_agents
         return (self._obs() if observe else None, np.full(A, r), np.full(A, success), np.full(A, truncated), info)
 
-    def _begin_step(self, actions):
-        """Apply validated actions and run the physics of one decision.
-
-        Returns ``(robot_pos_before (A, 2) m, reached_before (G,), collided (A,))``.
-        """
-        a = np.clip(self.check_actions(actions), self.action_low, self.action_high)
-        n = np.hypot(a[:, 0], a[:, 1])
-        a = a * np.minimum(1.0, 2.0 / np.maximum(n, 1e-12))[:, None]          # at most 2 m
-        w = self.world
-        pos0, reached0 = w.robot_pos.copy(), self.reached.copy()
-        self.short_goal_w = w.robot_pos + body_to_world(a, w.robot_yaw)
-        w.set_position_targets(self.short_goal_w)
-        w.clear_contacts()
-        w.step(self.decimation)
-        self.steps += 1
-        self.hist[:-1] = self.hist[1:].copy()                      # shift the position history
-        self.hist[-1] = w.robot_pos
-        collided = w.contact_robot_wall | w.contact_robot_robot.any(1)
-        self.collisions += int(collided.sum())
-        return pos0, reached0, collided
-
     def _end_step(self, reward, success):
         """Book the decision's reward, end the episode on success or time-out; returns truncated."""
         self.ep_return += reward
@@ -615,21 +597,18 @@ def observe_batch(envs, slots, n_neighbors, n_goals):
     e0 = envs[0]
     H, stride, L = e0.H, e0.stride, e0.local_dim
     T = H * stride + 1
-    pos, vel, short = np.zeros((E, M, 2)), np.zeros((E, M, 2)), np.zeros((E, M, 2))
-    yaw, omega, frac = np.zeros((E, M)), np.zeros((E, M)), np.zeros((E, M))
-    hist = np.zeros((T, E, M, 2))
-    goals, reached = np.zeros((E, n_goals, 2)), np.zeros((E, n_goals))
-    live, goal_live = np.zeros((E, M), dtype=bool), np.zeros((E, n_goals), dtype=bool)
+    worlds = [env.world for env in envs]
+    live = np.arange(M) < np.array([env.n_agents for env in envs])[:, None]             # (E, M)
+    goal_live = np.arange(n_goals) < np.array([env.n_goals for env in envs])[:, None]   # (E, n_goals)
+    pos, yaw, vel, omega = (_padded(live, [getattr(w, k) for w in worlds])
+                            for k in ("robot_pos", "robot_yaw", "robot_vel", "robot_omega"))
+    short = _padded(live, [env.short_goal_w for env in envs])
+    hist = _padded(live, [env.hist[-T:].transpose(1, 0, 2) for env in envs]).transpose(2, 0, 1, 3)  # (T, E, M, 2)
+    frac = _padded(live, [np.full(env.n_agents, 1.0 - env.steps / env.max_steps) for env in envs])
+    goals, reached = _padded(goal_live, [env.goals for env in envs]), _padded(goal_live, [env.reached for env in envs])
     local = np.zeros((E, M, L))
-    for e, env in enumerate(envs):
-        w, A, G = env.world, env.n_agents, env.n_goals
-        pos[e, :A], yaw[e, :A], vel[e, :A], omega[e, :A] = w.robot_pos, w.robot_yaw, w.robot_vel, w.robot_omega
-        short[e, :A], hist[:, e, :A] = env.short_goal_w, env.hist[-T:]
-        frac[e, :A] = 1.0 - env.steps / env.max_steps
-        goals[e, :G], reached[e, :G] = env.goals, env.reached
-        live[e, :A], goal_live[e, :G] = True, True
-        if env.n_map:
-            local[e, :A, 6:] = w.local_map(env.map_stride).reshape(A, -1)
+    if e0.n_map:
+        local[live, 6:] = local_maps(worlds, e0.map_stride).reshape(-1, e0.n_map)
     N = E * M
     c, s = np.cos(yaw).reshape(N), np.sin(yaw).reshape(N)
     local = local.reshape(N, L)
@@ -666,6 +645,50 @@ def observe_batch(envs, slots, n_neighbors, n_goals):
             "goals": gl_flat, "goals_mask": gl_mask}
 
 
+def _padded(mask, rows):
+    """Per-env arrays ``rows[e] (n_e, ...)`` zero-padded into one ``(E, K, ...)`` array.
+
+    ``mask (E, K)`` bool (or ``(E, K, K2)`` for rows raveled from ``(n_e, n2_e)``)
+    is True at the entries env ``e`` fills, in C order.
+    """
+    cat = np.concatenate(rows)
+    if len(cat) == mask.size:                   # no padding: the stacked rows are the array
+        return cat.reshape(mask.shape + cat.shape[1:])
+    out = np.zeros(mask.shape + cat.shape[1:], dtype=cat.dtype)
+    out[mask] = cat
+    return out
+
+
+def _begin_steps(envs, actions):
+    """Apply validated actions (one (A_e, 2) per env) and run the physics of one decision.
+
+    Each robot's action, clipped and shortened to at most 2 m, becomes its
+    world-frame short goal, tracked for ``decimation`` physics steps of all
+    envs' worlds at once (:func:`sim.world.step_worlds`). Returns one
+    ``collided (A_e,)`` bool per env: touched a wall or a robot.
+    """
+    e0, worlds = envs[0], [env.world for env in envs]
+    a = np.clip(np.concatenate(actions, dtype=np.float64), e0.action_low, e0.action_high)
+    n = np.hypot(a[:, 0], a[:, 1])
+    a = a * np.minimum(1.0, 2.0 / np.maximum(n, 1e-12))[:, None]          # at most 2 m
+    short = (np.concatenate([w.robot_pos for w in worlds])
+             + body_to_world(a, np.concatenate([w.robot_yaw for w in worlds])))
+    r0 = list(accumulate([env.n_agents for env in envs], initial=0))
+    for env, w, lo, hi in zip(envs, worlds, r0, r0[1:]):
+        env.short_goal_w = short[lo:hi]                                   # (A, 2) world frame
+        w.set_position_targets(env.short_goal_w)
+        w.clear_contacts()
+    step_worlds(worlds, e0.decimation)
+    collided = []
+    for env, w in zip(envs, worlds):
+        env.steps += 1
+        env.hist[:-1] = env.hist[1:].copy()                      # shift the position history
+        env.hist[-1] = w.robot_pos
+        collided.append(w.contact_robot_wall | w.contact_robot_robot.any(1))
+        env.collisions += int(collided[-1].sum())
+    return collided
+
+
 def step_batch(envs, actions):
     """Step several NavigationEnvs (same options) by one decision; rewards computed at once.
 
@@ -682,28 +705,25 @@ def step_batch(envs, actions):
         if (env.dt, env.scales, env.shaping, env.shaping_metric, env.shaping_target) != same:
             raise ValueError("step_batch: the envs must share dt, reward scales and shaping options")
         env.check_actions(a)
-    begun = [env._begin_step(a) for env, a in zip(envs, actions)]
     E = len(envs)
     R, G = max(env.n_agents for env in envs), max(env.n_goals for env in envs)
-    pos, vel, pos0 = np.zeros((E, R, 2)), np.zeros((E, R, 2)), np.zeros((E, R, 2))
-    yaw, live, collided = np.zeros((E, R)), np.zeros((E, R), bool), np.zeros((E, R), bool)
-    goals, goal_live, reached0 = np.zeros((E, G, 2)), np.zeros((E, G), bool), np.zeros((E, G), bool)
-    for e, (env, (p0, r0, col)) in enumerate(zip(envs, begun)):
-        w, A, Ge = env.world, env.n_agents, env.n_goals
-        pos[e, :A], vel[e, :A], yaw[e, :A], pos0[e, :A] = w.robot_pos, w.robot_vel, w.robot_yaw, p0
-        live[e, :A], collided[e, :A] = True, col
-        goals[e, :Ge], goal_live[e, :Ge], reached0[e, :Ge] = env.goals, True, r0
+    live = np.arange(R) < np.array([env.n_agents for env in envs])[:, None]             # (E, R) real robots
+    goal_live = np.arange(G) < np.array([env.n_goals for env in envs])[:, None]         # (E, G) real goals
+    worlds = [env.world for env in envs]
+    pos0 = _padded(live, [w.robot_pos for w in worlds])                                 # before the decision
+    goals, reached0 = _padded(goal_live, [env.goals for env in envs]), _padded(goal_live, [env.reached for env in envs])
+    collided = _padded(live, _begin_steps(envs, actions))
+    pos, vel, yaw = (_padded(live, [getattr(w, k) for w in worlds]) for k in ("robot_pos", "robot_vel", "robot_yaw"))
     touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
     reached = (reached0 | touched.any(1)) & goal_live
     success = (reached | ~goal_live).all(1)
     robot_goal_dist = None
     if e0._field is not None:                 # robot-to-goal path lengths, before / now
-        before, now = np.zeros((E, R, G)), np.zeros((E, R, G))
-        for e, env in enumerate(envs):
-            A, Ge = env.n_agents, env.n_goals
-            before[e, :A, :Ge] = env._path_d
-            env._path_d = env._field.distance(env.world.robot_pos)
-            now[e, :A, :Ge] = env._path_d
+        pairs = live[:, :, None] & goal_live[:, None, :]
+        before = _padded(pairs, [env._path_d.ravel() for env in envs])
+        for env, d in zip(envs, distances([env._field for env in envs], [w.robot_pos for w in worlds])):
+            env._path_d = d
+        now = _padded(pairs, [env._path_d.ravel() for env in envs])
         robot_goal_dist = (before, now)
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
                                e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target)

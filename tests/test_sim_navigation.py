@@ -232,6 +232,74 @@ def test_greedy_matching_pairs_closest_first_and_leftover_robots_take_their_near
     assert greedy_matching(dist, live, open_)[0, 2] == -1
 
 
+def test_greedy_matching_equals_the_per_env_loop_it_replaced():
+    """Random distances with ties, padded robots and goals, closed goals, empty envs: same indices."""
+    from sim.navigation import greedy_matching
+    from sim_reference import reference_greedy_matching
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        E, R, G = rng.integers(1, 7), rng.integers(1, 6), rng.integers(1, 6)
+        dist = rng.integers(0, 4, size=(E, R, G)).astype(np.float64)         # small integers: many ties
+        live, open_ = rng.random((E, R)) < 0.8, rng.random((E, G)) < 0.7
+        np.testing.assert_array_equal(greedy_matching(dist, live, open_),
+                                      reference_greedy_matching(dist, live, open_))
+
+
+def test_geodesic_distances_of_several_fields_equal_each_fields_own():
+    """sim.geodesic.distances over fields of different shapes and target counts (one with a
+    walled-in target) gives each field's per-field result (tests/sim_reference.py) bit for bit."""
+    from sim.geodesic import GeodesicField, distances
+    from sim.world import World
+    from sim_reference import reference_distance
+    walled = World(bounds=(-10, -10, 10, 10))
+    for rect in [(-1.3, -1.3, 1.3, -1.0), (-1.3, 1.0, 1.3, 1.3), (-1.3, -1.3, -1.0, 1.3), (1.0, -1.3, 1.3, 1.3)]:
+        walled.add_wall(*rect)
+    walled.finalize()
+    fields = [GeodesicField(_door_world(1.4), [[3.0, 0.0], [-4.0, 5.0], [6.0, -6.0]], inflate=0.0),
+              GeodesicField(walled, [[0.0, 0.0], [5.0, 5.0]], inflate=0.0),
+              GeodesicField(_door_world(2.0), [[1.0, 1.0]])]
+    rng = np.random.default_rng(0)
+    points = [rng.uniform(-12, 12, size=(n, 2)) for n in (4, 3, 1)]         # some outside the grid
+    for got, f, p in zip(distances(fields, points), fields, points):
+        want = reference_distance(f, p)
+        assert got.shape == want.shape and got.tobytes() == np.ascontiguousarray(want).tobytes()
+    assert np.any(distances(fields[1:2], points[1:2])[0] >= 1e3)             # the fallback was exercised
+
+
+def test_vec_batched_navigation_equals_the_per_env_reference_code(monkeypatch):
+    """A VecEnv (geodesic matching shaping, curriculum, auto-resets) gives the same outputs bit
+    for bit as one whose world stepping, geodesic distances and greedy matching are the per-world /
+    per-field / per-env code they replaced (tests/sim_reference.py)."""
+    import sim
+    import sim.navigation as nav_module
+    from sim_reference import reference_distance, reference_greedy_matching, reference_step
+
+    def run():
+        v = sim.make_vec("navigation", n_envs=3, seed=8, n_robots=(1, 4), n_goals=(1, 4), terrain="curriculum",
+                         shaping_metric="geodesic", shaping_target="matching", time_limit_s=1.5, record=False)
+        outs, rng = [v.reset()], np.random.default_rng(2)
+        for _ in range(30):
+            obs, r, te, tr, info = v.step(rng.uniform(-2, 2, size=(v.n_slots, 2)))
+            outs.append([obs, r, te, tr, info["final_obs"], [sorted(ep.items()) for ep in info["episodes"]]])
+        return outs
+
+    def flat(x):                                        # every array / number of an output, in order
+        if isinstance(x, dict):
+            return [y for k in sorted(x) for y in [k] + flat(x[k])]
+        if isinstance(x, (list, tuple)):
+            return [y for v in x for y in flat(v)]
+        return [(x.dtype.str, x.shape, x.tobytes()) if isinstance(x, np.ndarray) else repr(x)]
+    fast = run()
+    monkeypatch.setattr(nav_module, "step_worlds", lambda worlds, n: [reference_step(w, n) for w in worlds])
+    monkeypatch.setattr(nav_module, "distances", lambda fields, pts: [reference_distance(f, p)
+                                                                      for f, p in zip(fields, pts)])
+    monkeypatch.setattr(nav_module, "greedy_matching", reference_greedy_matching)
+    slow = run()
+    assert sum(len(o[-1]) for o in fast[1:]) >= 3                           # resets were exercised
+    for k, (a, b) in enumerate(zip(fast, slow)):
+        assert flat(a) == flat(b), k
+
+
 def test_collision_term_in_the_env():
     env = nav(n_robots=1, n_goals=1)
     env.reset_to([[0.0, 0.0]], [0.0], [[-20.0, 0.0]], walls=[(0.41, -3, 1.0, 3)])
