@@ -8,11 +8,17 @@
 
 Goal (issue 4): >= 10,000 agent-decisions/s for 16 navigation envs x 4 robots
 on the 2-core machine. Timings on a shared machine are noisy: quote them as such.
+Goals of the batched world stepping (set on a quiet machine): >= 20,000
+agent-decisions/s, and a world's ``step(5)`` within 3x of pymunk's own
+``space.step`` x5 -- a ratio, measured side by side with the per-world loop it
+replaced (``tests/sim_reference.py``) in interleaved rounds, so it holds under load.
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
+import sys
 import time
 
 import numpy as np
@@ -150,10 +156,61 @@ def main(argv=None):
     parts["VecEnv.step per env (batched path)"] = total / args.steps / args.envs
     for k, v in parts.items():
         print(f"  {k:45s} {v * 1e6:9.1f} us")
-    goal = 10_000
-    print(f"goal >= {goal:,} agent-decisions/s: {'met' if rate >= goal else 'NOT met'} "
-          f"(noisy shared machine; rerun to compare)")
+    ratio = world_step_report(lambda: make_batch(True), args.rounds * 5)
+    for goal in (10_000, 20_000):
+        print(f"goal >= {goal:,} agent-decisions/s: {'met' if rate >= goal else 'NOT met'} "
+              f"(noisy shared machine; rerun to compare)")
+    print(f"goal world.step(5) <= 3x pymunk's space.step x5 (step_worlds of the batch): "
+          f"{'met' if ratio <= 3.0 else 'NOT met'} ({ratio:.2f}x)")
     return 0
+
+
+def world_step_report(make_batch, rounds, reps=4):
+    """One world's step(5) -- old per-world loop, World.step, step_worlds of the batch, pymunk alone.
+
+    Five copies of the batch's worlds (the same seed, so bit-identical physics) are
+    each stepped by one path, all paths in turn within a round; every round gives
+    new position targets. Prints us per world and the ratio to ``space.step`` x5
+    (medians over rounds of per-round ratios); returns step_worlds' ratio.
+    """
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+    import sim.pymunk_calls
+    from sim.world import step_worlds
+    from sim_reference import reference_step
+    fast = sim.pymunk_calls.FAST
+    copies = {}
+    for name in ("space.step x5 (pymunk alone)", "old World.step(5), world by world", "World.step(5), world by world",
+                 "step_worlds(batch, 5)", "step_worlds(batch, 5), public pymunk API"):
+        sim.pymunk_calls.FAST = fast and "public" not in name
+        copies[name] = [e.world for e in make_batch().envs]
+    sim.pymunk_calls.FAST = fast
+    paths = {
+        "space.step x5 (pymunk alone)": lambda ws: [w.space.step(w.dt) for w in ws for _ in range(5)],
+        "old World.step(5), world by world": lambda ws: [reference_step(w, 5) for w in ws],
+        "World.step(5), world by world": lambda ws: [w.step(5) for w in ws],
+        "step_worlds(batch, 5)": lambda ws: step_worlds(ws, 5),
+        "step_worlds(batch, 5), public pymunk API": lambda ws: step_worlds(ws, 5)}
+    rng = np.random.default_rng(1)
+    times = {k: [] for k in paths}
+    for _ in range(rounds):
+        offsets = [rng.uniform(-2, 2, size=(len(w.robots), 2)) for w in copies["step_worlds(batch, 5)"]]
+        for name, step in paths.items():
+            ws = copies[name]
+            for w, o in zip(ws, offsets):
+                w.set_position_targets(w.robot_pos + o)
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                step(ws)
+            times[name].append((time.perf_counter() - t0) / reps / len(ws))
+    ref = np.array(times["space.step x5 (pymunk alone)"])
+    ws = copies["step_worlds(batch, 5)"]
+    print(f"one world's step(5) ({len(ws)} worlds of {max(len(w.robots) for w in ws)} robots, {rounds} interleaved "
+          f"rounds; us per world, median; x = per-round ratio to space.step x5, median):")
+    for name, t in times.items():
+        print(f"  {name:45s} {np.median(t) * 1e6:9.1f} us  {np.median(np.array(t) / ref):6.2f}x")
+    old, new = np.array(times["old World.step(5), world by world"]), np.array(times["step_worlds(batch, 5)"])
+    print(f"  step_worlds vs the old per-world loop: {np.median(old / new):.2f}x faster (same run, same worlds)")
+    return float(np.median(new / ref))
 
 
 def centroid_speed(args):
