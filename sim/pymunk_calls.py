@@ -50,7 +50,8 @@ class PublicCalls:
     (a ``pymunk.batch.Buffer`` bound to the records); ``step()`` advances
     ``dt``; ``get_state()`` returns the bytes of the ``(n_bodies, 6)``
     float64 ``STATE`` rows (valid until the next call); ``get_arbiters()``
-    appends the ``ARBITER`` rows of every cached arbiter to ``arbbuf``.
+    appends the ``ARBITER`` rows of every cached arbiter to ``arbbuf``;
+    ``has_arbiters()`` says whether ``arbbuf`` holds any.
     """
 
     def __init__(self, space, dt, setbuf, getbuf, arbbuf):
@@ -71,6 +72,9 @@ class PublicCalls:
     def get_arbiters(self):
         pb.get_space_arbiters(self.space, ARBITER, self.arbbuf)
 
+    def has_arbiters(self):
+        return len(self.arbbuf.int_buf()) > 0
+
 
 class FastCalls(PublicCalls):
     """:class:`PublicCalls` with the C argument structs built once (module docstring)."""
@@ -89,10 +93,14 @@ class FastCalls(PublicCalls):
         self.get_arbiters = bound(each_arbiter, "Arbiter", arbbuf, ARBITER)
         self.step = functools.partial(c_step, sp, dt)
         self._set_floats, self._get_floats = setbuf._float_arr, getbuf._float_arr   # C (num, max, arr)
+        self._arbiter_ints = arbbuf._int_arr
 
     def set_velocities(self):
         self._set_floats.num = 0            # the C loop reads the records from index 0
         self._set()
+
+    def has_arbiters(self):
+        return self._arbiter_ints.num > 0
 
     def get_state(self):
         floats = self._get_floats

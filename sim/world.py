@@ -331,10 +331,9 @@ class World:
     def _record_contacts(self):
         # the arbiter records of every physics step of the last step() call, each
         # (body a id, body b id, contact count): a pair touching in any of them is flagged
-        buf = self._arbbuf.int_buf()
-        if not len(buf):
+        if not self._calls.has_arbiters():
             return
-        ints = memoryview(buf).cast("P")
+        ints = memoryview(self._arbbuf.int_buf()).cast("P")
         pairs = {(a, b) for a, b, count in zip(ints[0::3], ints[1::3], ints[2::3]) if count}
         self._arbbuf.clear()                           # empty for the next step() call
         for a, b in pairs:
@@ -397,8 +396,9 @@ def step_worlds(worlds, n=1):
         S, robots, ctrl, cmd, rec = w._state, w._robot_rows, w._ctrl_rows, w._cmd, w._rec
     else:
         S = np.concatenate([w._state for w in worlds])
-        robots = np.concatenate([w._robot_rows + b for w, b in zip(worlds, b0)])
-        ctrl = np.concatenate([w._ctrl_rows + b for w, b in zip(worlds, b0)])
+        first = np.repeat(b0[:-1], n_r)                     # each robot's world's first row in S
+        robots = np.concatenate([w._robot_rows for w in worlds]) + first
+        ctrl = np.concatenate([w._ctrl_rows for w in worlds]) + first
         cmd = np.concatenate([w._cmd for w in worlds])
         rec = np.empty((len(S), 3))             # velocity records of the bulk set
     tracking = [w for w in worlds if w._targets is not None]
