@@ -156,7 +156,7 @@ def main(argv=None):
     parts["VecEnv.step per env (batched path)"] = total / args.steps / args.envs
     for k, v in parts.items():
         print(f"  {k:45s} {v * 1e6:9.1f} us")
-    ratio = world_step_report(lambda: make_batch(True), args.rounds * 5)
+    ratio = world_step_report(lambda: make_batch(True), args.rounds * 8)
     for goal in (10_000, 20_000):
         print(f"goal >= {goal:,} agent-decisions/s: {'met' if rate >= goal else 'NOT met'} "
               f"(noisy shared machine; rerun to compare)")
@@ -168,10 +168,13 @@ def main(argv=None):
 def world_step_report(make_batch, rounds, reps=4):
     """One world's step(5) -- old per-world loop, World.step, step_worlds of the batch, pymunk alone.
 
-    Five copies of the batch's worlds (the same seed, so bit-identical physics) are
+    Four copies of the batch's worlds (the same seed, so bit-identical physics) are
     each stepped by one path, all paths in turn within a round; every round gives
-    new position targets. Prints us per world and the ratio to ``space.step`` x5
-    (medians over rounds of per-round ratios); returns step_worlds' ratio.
+    new position targets. pymunk alone (``space.step`` x5, the control bodies
+    keeping their last velocities) steps the step_worlds copy, so it times the
+    same moving scene. Times are this thread's CPU time (``time.thread_time``):
+    other jobs preempting it do not count. Prints us per world and the ratio to
+    ``space.step`` x5 (medians over rounds of per-round ratios); returns step_worlds' ratio.
     """
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
     import sim.pymunk_calls
@@ -179,33 +182,30 @@ def world_step_report(make_batch, rounds, reps=4):
     from sim_reference import reference_step
     fast = sim.pymunk_calls.FAST
     copies = {}
-    for name in ("space.step x5 (pymunk alone)", "old World.step(5), world by world", "World.step(5), world by world",
-                 "step_worlds(batch, 5)", "step_worlds(batch, 5), public pymunk API"):
-        sim.pymunk_calls.FAST = fast and "public" not in name
+    for name in ("old", "alone", "batch", "public"):
+        sim.pymunk_calls.FAST = fast and name != "public"
         copies[name] = [e.world for e in make_batch().envs]
     sim.pymunk_calls.FAST = fast
-    paths = {
-        "space.step x5 (pymunk alone)": lambda ws: [w.space.step(w.dt) for w in ws for _ in range(5)],
-        "old World.step(5), world by world": lambda ws: [reference_step(w, 5) for w in ws],
-        "World.step(5), world by world": lambda ws: [w.step(5) for w in ws],
-        "step_worlds(batch, 5)": lambda ws: step_worlds(ws, 5),
-        "step_worlds(batch, 5), public pymunk API": lambda ws: step_worlds(ws, 5)}
+    paths = {"space.step x5 (pymunk alone)": ("batch", lambda ws: [w.space.step(w.dt) for w in ws for _ in range(5)]),
+             "old World.step(5), world by world": ("old", lambda ws: [reference_step(w, 5) for w in ws]),
+             "World.step(5), world by world": ("alone", lambda ws: [w.step(5) for w in ws]),
+             "step_worlds(batch, 5)": ("batch", lambda ws: step_worlds(ws, 5)),
+             "step_worlds(batch, 5), public pymunk API": ("public", lambda ws: step_worlds(ws, 5))}
     rng = np.random.default_rng(1)
     times = {k: [] for k in paths}
     for _ in range(rounds):
-        offsets = [rng.uniform(-2, 2, size=(len(w.robots), 2)) for w in copies["step_worlds(batch, 5)"]]
-        for name, step in paths.items():
-            ws = copies[name]
+        offsets = [rng.uniform(-2, 2, size=(len(w.robots), 2)) for w in copies["batch"]]
+        for name, (copy, step) in paths.items():
+            ws = copies[copy]
             for w, o in zip(ws, offsets):
                 w.set_position_targets(w.robot_pos + o)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             for _ in range(reps):
                 step(ws)
-            times[name].append((time.perf_counter() - t0) / reps / len(ws))
-    ref = np.array(times["space.step x5 (pymunk alone)"])
-    ws = copies["step_worlds(batch, 5)"]
+            times[name].append((time.thread_time() - t0) / reps / len(ws))
+    ref, ws = np.array(times["space.step x5 (pymunk alone)"]), copies["batch"]
     print(f"one world's step(5) ({len(ws)} worlds of {max(len(w.robots) for w in ws)} robots, {rounds} interleaved "
-          f"rounds; us per world, median; x = per-round ratio to space.step x5, median):")
+          f"rounds; CPU us per world, median; x = per-round ratio to space.step x5, median):")
     for name, t in times.items():
         print(f"  {name:45s} {np.median(t) * 1e6:9.1f} us  {np.median(np.array(t) / ref):6.2f}x")
     old, new = np.array(times["old World.step(5), world by world"]), np.array(times["step_worlds(batch, 5)"])
