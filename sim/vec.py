@@ -124,7 +124,7 @@ class VecEnv:
         M = self.max_agents
         per_env = [a[e * M:e * M + env.n_agents] for e, env in enumerate(self.envs)]
         for e, ae in enumerate(per_env):
-            if not np.all(np.isfinite(ae)):
+            if not np.isfinite(ae).all():
                 raise ValueError(f"actions of env {e} (slots {e * M}..{e * M + len(ae) - 1}) must be finite")
         if self._observe_batch is not None:
             return self._step_batched(per_env)

@@ -97,7 +97,7 @@ def body_to_world(vec_b, yaw):
 def clip_command(cmd):
     """Clip body-frame commands (R, 3) to the robot's bounds; NaN/inf -> ValueError."""
     cmd = np.asarray(cmd, dtype=np.float64)
-    if not np.all(np.isfinite(cmd)):
+    if not np.isfinite(cmd).all():
         raise ValueError(f"command must be finite, got {cmd!r}")
     return np.clip(cmd, CMD_LOW, CMD_HIGH)
 
@@ -290,7 +290,7 @@ class World:
         held (and rotated with the robot) for the physics steps of that call.
         """
         t = np.asarray(targets_w, dtype=np.float64)
-        if t.shape != (len(self.robots), 2) or not np.all(np.isfinite(t)):
+        if t.shape != (len(self.robots), 2) or not np.isfinite(t).all():
             raise ValueError(f"targets_w must be finite with shape ({len(self.robots)}, 2), got {t.shape}")
         self._targets, self._gains = t, (float(kp), float(kp_yaw), float(turn_radius))
 
