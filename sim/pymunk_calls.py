@@ -7,7 +7,7 @@ pymunk's public wrappers add about as much again per call:
 ``pymunk.batch`` builds its C argument struct on every call, ``Space.step``
 runs bookkeeping for collision callbacks and for bodies added or removed
 during a step. :class:`FastCalls` builds the structs once and calls the
-same C functions directly -- about half the cost of a physics step
+same C functions directly, which takes about 40 % off a world's step
 (``benchmarks/bench_sim.py`` prints both). That needs pymunk's private
 cffi module, so a pymunk without these internals gets :class:`PublicCalls`
 (same results, ``tests/test_sim_world.py`` compares them). Skipping
