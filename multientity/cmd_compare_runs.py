@@ -24,6 +24,8 @@ import tempfile
 
 import numpy as np
 
+from rl.plotting import save_figure
+
 OUT_IS_FILE = True                      # --out names the file to write
 HELP = "compare training recipes over seeds from their validation curves (table + plot)"
 
@@ -123,18 +125,7 @@ def plot(recipes: dict, threshold: float, png_path) -> str:
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)   # beside, not over
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(png_path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, png_path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return os.fspath(png_path)
+    return save_figure(fig, png_path)
 
 
 def run(args) -> int:

@@ -47,13 +47,19 @@ def plot_learning_curves(csv_path, png_path) -> str:
         ax.set_xlabel("agent steps")
         ax.grid(alpha=0.3)
     fig.tight_layout()
+    return save_figure(fig, png_path, dpi=90)
+
+
+def save_figure(fig, png_path, dpi=100) -> str:
+    """Write a matplotlib figure to ``png_path`` atomically (temp file + os.replace) and close it."""
+    import matplotlib.pyplot as plt
+    from gee.checkpoint import default_file_mode
     folder = os.path.dirname(os.path.abspath(png_path))
     os.makedirs(folder, exist_ok=True)
-    from gee.checkpoint import default_file_mode
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".png")
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=90)
+        fig.savefig(tmp, dpi=dpi)
         os.chmod(tmp, default_file_mode())
         os.replace(tmp, png_path)
     finally:
