@@ -2,11 +2,12 @@
 
 ``gee/network.py`` is the core (layers, masked max-pool, encoders,
 actor-critic); ``optim.py`` has Adam and gradient clipping, ``gradcheck.py``
-the finite-difference check, ``checkpoint.py`` save/load.
+the finite-difference check, ``checkpoint.py`` save/load and the project's
+one atomic file writer (``atomic_path``).
 """
 
-from gee.checkpoint import (CheckpointError, assign_params, load_actor_critic, load_checkpoint,
-                            save_actor_critic, save_checkpoint)
+from gee.checkpoint import (CheckpointError, assign_params, atomic_path, load_actor_critic, load_checkpoint,
+                            save_actor_critic, save_checkpoint, write_json_atomic, write_text_atomic)
 from gee.gradcheck import gradcheck, rel_error, rel_error_norm
 from gee.network import (ELU, MLP, ActorCritic, ConcatEncoder, GlobalEntityEncoder, Linear,
                          MaskedMaxPool, ReLU, Tanh, softplus)
@@ -16,5 +17,5 @@ __all__ = [
     "ActorCritic", "GlobalEntityEncoder", "ConcatEncoder", "MaskedMaxPool", "MLP", "Linear",
     "ELU", "Tanh", "ReLU", "softplus", "Adam", "clip_grad_norm", "gradcheck", "rel_error", "rel_error_norm",
     "save_checkpoint", "load_checkpoint", "save_actor_critic", "load_actor_critic",
-    "assign_params", "CheckpointError",
+    "assign_params", "CheckpointError", "atomic_path", "write_text_atomic", "write_json_atomic",
 ]

@@ -13,6 +13,7 @@ missing, truncated, corrupted or mismatched file raises ``CheckpointError``
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pathlib
@@ -47,6 +48,44 @@ def default_file_mode() -> int:
     return 0o666 & ~umask
 
 
+@contextlib.contextmanager
+def atomic_path(path, suffix: str = ""):
+    """The project's one atomic file writer: ``with atomic_path(p) as tmp:`` write ``tmp``.
+
+    Yields a fresh temporary path in ``path``'s folder (created if missing;
+    ``suffix`` lets writers that infer the format from the name, such as
+    matplotlib or ``np.savez``, see the right one). On a clean exit the file
+    gets the usual mode (:func:`default_file_mode`) and ``os.replace`` moves it
+    over ``path`` in one step, so readers see the old file or the new one,
+    never a partial one. On an exception the temporary file is removed and the
+    exception propagates. The name is unique (``mkstemp``): two writers of the
+    same file never share a temporary file.
+    """
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, default_file_mode())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_text_atomic(path, text: str) -> pathlib.Path:
+    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_path`; returns the path."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+    return pathlib.Path(path)
+
+
+def write_json_atomic(path, obj, indent: int = 2) -> pathlib.Path:
+    """Write ``obj`` as JSON (plus a final newline) through :func:`atomic_path`; returns the path."""
+    return write_text_atomic(path, json.dumps(obj, indent=indent) + "\n")
+
+
 def save_checkpoint(path, params: Mapping[str, np.ndarray], spec: Mapping,
                     extra: Mapping[str, np.ndarray] | None = None) -> pathlib.Path:
     """Write ``params`` (+ ``extra`` arrays) and the JSON ``spec`` to ``path`` atomically.
@@ -73,19 +112,10 @@ def save_checkpoint(path, params: Mapping[str, np.ndarray], spec: Mapping,
         if k.startswith("params/") or k == "__spec__":
             raise ValueError(f"extra array name {k!r} collides with the reserved names")
         arrays[k] = np.asarray(v)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
     return path
 
 

@@ -10,9 +10,8 @@ output folder it names at the end. Episode ``k`` uses ``reset(seed=seed + k)``.
 
 from __future__ import annotations
 
-import json
-import os
 import pathlib
+from gee.checkpoint import write_json_atomic
 
 HELP = "evaluate the scripted greedy nearest-goal navigation baseline (success rate, completion time)"
 
@@ -39,9 +38,7 @@ def run(args) -> int:
     summary = summarize(results)
     record = {"terrain": args.terrain, "planner": args.planner, "robots": R, "goals": G, "seed": args.seed,
               "difficulty": args.difficulty, "summary": summary, "episodes": results}
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(record, indent=1))
-    os.replace(tmp, out / "summary.json")
+    write_json_atomic(out / "summary.json", record, indent=1)
     print(format_summary(f"baseline[{args.planner}] on {args.terrain}, {R} robots, {G} goals", summary))
     print(f"wrote {out}")
     return 0

@@ -25,11 +25,12 @@ controller (R = 4, trial 0).
 from __future__ import annotations
 
 import json
-import os
 import pathlib
 import time
 
 import numpy as np
+from gee.checkpoint import write_text_atomic
+from rl.plotting import save_figure
 
 HELP = "RL vs MPC on the centroid task: the paper's table, compute-vs-R plot, GIFs"
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -93,10 +94,10 @@ def run(args) -> int:
     if scaling:
         _plot_scaling(scaling, media)
     L = _report(args, rows, scaling, t_start)
-    _write_atomic(media / "results.json", json.dumps(
+    write_text_atomic(media / "results.json", json.dumps(
         {"trials": trials, "scaling_ms": {str(k): v for k, v in scaling.items()},
          "settings": {k: v for k, v in vars(args).items() if not k.startswith("_")}}, indent=1))
-    _write_atomic(out / "centroid.md", "\n".join(L))
+    write_text_atomic(out / "centroid.md", "\n".join(L))
     print("\n".join(L[6:6 + 4 * len(args.robots) + 2]))
     print(f"outputs in {out}/ (centroid.md, centroid/)")
     return 0
@@ -171,9 +172,7 @@ def _plot_scaling(scaling, media):
            title="median (bar: 90th percentile)")
     ax.legend()
     fig.tight_layout()
-    tmp = media / "compute_vs_robots.tmp.png"
-    fig.savefig(tmp, dpi=90)
-    os.replace(tmp, media / "compute_vs_robots.png")
+    save_figure(fig, media / "compute_vs_robots.png", dpi=90)
 
 
 def _report(args, rows, scaling, t_start):
@@ -221,9 +220,3 @@ def _table_rows(name, R, r):
                    + " | ".join(f"{f % mu} ± {f % sd}" for (mu, sd), (_, _, f) in zip(paper, METRICS)) + " | — |")
     return out
 
-
-def _write_atomic(path, text):
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

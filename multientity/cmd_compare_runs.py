@@ -18,13 +18,12 @@ Nothing is chosen or dropped: every snapshot of every run counts.
 from __future__ import annotations
 
 import csv
-import os
 import pathlib
-import tempfile
 
 import numpy as np
 
 from rl.plotting import save_figure
+from gee.checkpoint import write_text_atomic
 
 OUT_IS_FILE = True                      # --out names the file to write
 HELP = "compare training recipes over seeds from their validation curves (table + plot)"
@@ -141,11 +140,7 @@ def run(args) -> int:
     plot(recipes, args.threshold, png)
     L = [f"Validation success of each recipe's runs (plot: `{png.name}`); written by "
          f"`multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".tmp_", suffix=".md")
-    with os.fdopen(fd, "w") as f:
-        f.write("\n".join(L))
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out)
+    write_text_atomic(out, "\n".join(L))
     print("\n".join(L[2:3 + 1 + len(recipes)]))
     print(f"outputs in {out.parent}/ ({out.name}, {png.name})")
     return 0

@@ -18,8 +18,8 @@ interval, completion time and goals reached.
 from __future__ import annotations
 
 import json
-import os
 import pathlib
+from gee.checkpoint import write_json_atomic
 
 HELP = "evaluate a policy checkpoint or the greedy baseline on seeded navigation episodes"
 
@@ -57,9 +57,7 @@ def run(args) -> int:
         print(format_summary(label, summary))
         record = {"agent": name, "label": label, "env": env_kwargs, "seed": args.seed,
                   "summary": summary, "episodes": results}
-        tmp = out / "eval.json.tmp"
-        tmp.write_text(json.dumps(record, indent=1))
-        os.replace(tmp, out / "eval.json")
+        write_json_atomic(out / "eval.json", record, indent=1)
         print(f"outputs in {out}/")
         spec = getattr(agent, "spec", {}) or {}
         rows.append({"agent": name, "iteration": spec.get("iteration", ""),

@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import pathlib
 import time
+from gee.checkpoint import write_json_atomic, write_text_atomic
 
 HELP = "regenerate a report (navigation) from the shipped checkpoints, beside the paper's numbers"
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -147,10 +147,8 @@ def run(args) -> int:
     train = {name: _training_row(pathlib.Path(args.logs) / f"{name}_progress.csv") for name in ("gee", "concat")}
 
     # ---- write ----
-    tmp = media / "results.json.tmp"
-    tmp.write_text(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "episodes"} for k, v in results.items()},
-                              indent=1))
-    os.replace(tmp, media / "results.json")
+    write_json_atomic(media / "results.json",
+                      {k: {kk: vv for kk, vv in v.items() if kk != "episodes"} for k, v in results.items()}, indent=1)
     L = ["# Navigation (MRMG): GEE vs concatenation, zero-shot scaling", "",
          "Written by `multientity reproduce navigation` from `checkpoints/navigation_gee.npz` and "
          "`checkpoints/navigation_concat.npz`; rerun it to regenerate every number here. "
@@ -259,9 +257,7 @@ def run(args) -> int:
                      f"{100 * float(r['ci95_high']):.1f}] | {100 * float(r['goals_reached_fraction']):.1f} % |")
     L += ["",
           f"_Report generated in {time.perf_counter() - t_start:.0f} s._", ""]
-    tmp = out / "navigation.md.tmp"
-    tmp.write_text("\n".join(L))
-    os.replace(tmp, out / "navigation.md")
+    write_text_atomic(out / "navigation.md", "\n".join(L))
     print("\n".join(L[: 12 + len(cc)]))
     print(f"outputs in {out}/ (navigation.md, navigation/)")
     return 0

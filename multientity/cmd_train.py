@@ -31,12 +31,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import pathlib
 
 import sim
 from rl import PPOConfig
 from sim.navigation import REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
+from gee.checkpoint import write_json_atomic
 
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
 
@@ -75,8 +75,9 @@ def add_arguments(parser):
                         help="navigation reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES lists the terms)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
-                        help="navigation reward: 'paper' (the table's terms, the default) or 'potential' (the "
-                             "same terms without the reward for lingering near unreached goals)")
+                        help="navigation reward: 'paper' (the table's terms, the default); 'potential' or "
+                             "'offset' (the same terms without the reward for lingering near unreached "
+                             "goals: as potential differences, or minus their maximum)")
     parser.add_argument("--validate-every", type=int, default=0, metavar="N",
                         help="navigation: every N iterations, save a snapshot and evaluate it on "
                              "--validate-episodes cross-corridor episodes (seeds --validate-seed + k) "
@@ -241,9 +242,7 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if not args.resume:
         settings = {k: v for k, v in vars(args).items() if not k.startswith("_")}
-        tmp = out / "run.json.tmp"
-        tmp.write_text(json.dumps({"command": "multientity train", "settings": settings, **extra}, indent=2))
-        os.replace(tmp, out / "run.json")
+        write_json_atomic(out / "run.json", {"command": "multientity train", "settings": settings, **extra})
     validate = None
     if args.validate_every:
         if args.task != "navigation":

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 
 
 def plot_learning_curves(csv_path, png_path) -> str:
@@ -53,17 +52,10 @@ def plot_learning_curves(csv_path, png_path) -> str:
 def save_figure(fig, png_path, dpi=100) -> str:
     """Write a matplotlib figure to ``png_path`` atomically (temp file + os.replace) and close it."""
     import matplotlib.pyplot as plt
-    from gee.checkpoint import default_file_mode
-    folder = os.path.dirname(os.path.abspath(png_path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".png")
-    os.close(fd)
+    from gee.checkpoint import atomic_path
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, png_path)
+        with atomic_path(png_path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=dpi)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return os.fspath(png_path)

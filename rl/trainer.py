@@ -33,7 +33,6 @@ import dataclasses
 import math
 import os
 import sys
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -41,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gee import ActorCritic
-from gee.checkpoint import default_file_mode
+from gee.checkpoint import atomic_path
 
 from . import beta
 from .normalizer import ObsNormalizer, RewardScaler
@@ -138,19 +137,10 @@ def write_csv_atomic(path, rows, fieldnames=CSV_FIELDS):
     """Write ``rows`` (dicts) to the CSV file ``path`` whole, via a temporary file and
     ``os.replace``: a crash never leaves a partial file (nor the temporary one).
     Missing keys are left empty."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".csv")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fieldnames)
-            w.writeheader()
-            w.writerows(rows)
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fieldnames)
+        w.writeheader()
+        w.writerows(rows)
 
 
 def read_csv(path) -> list[dict]:

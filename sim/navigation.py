@@ -63,9 +63,17 @@ incentive:
 - ``motion`` [1]: ``mean clip(|v|, 0, 1) - 1`` (<= 0): the same slope in the
   speed, but a cost of being slow instead of a wage for moving.
 
-Every other term is already a one-off or <= 0, so with time-outs treated as
-terminal, ending an episode by success is worth more than any way of
-lingering, for any time left. It is not the default: trained with it, the
+``reward_form="offset"`` subtracts each per-decision term's maximum instead,
+which keeps the table's terms, their slopes and their persistent pull near
+every unreached goal, and makes them costs:
+
+- ``distance`` [5]: sum over unreached goals of ``exp(-d^2) - 1`` (<= 0; 0 only
+  on the goal): an open goal costs up to 5 per second until it is reached;
+- ``motion`` [1]: ``mean clip(|v|, 0, 1) - 1`` (<= 0), as in the potential form.
+
+In both fixed forms every other term is already a one-off or <= 0, so with
+time-outs treated as terminal, ending an episode by success is worth more than
+any way of lingering, for any time left. It is not the default: trained with it, the
 recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
 validation after 200-400 iterations where the table's form had 62-92 %,
 ``reports/navigation/learner.md``), so the table's form stays the default
@@ -182,7 +190,7 @@ def greedy_matching(dist, robot_live, goal_open):
 
 
 SHAPING_TARGETS = ("goals", "nearest", "matching")
-REWARD_FORMS = ("paper", "potential")
+REWARD_FORMS = ("paper", "potential", "offset")
 
 
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
@@ -223,6 +231,9 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     motion = ordered_sum(np.where(robot_live, np.minimum(speed, 1.0), 0.0)) / n_robots        # in [0, 1]
     if reward_form == "paper":
         distance = dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2), 0.0))
+    elif reward_form == "offset":   # the table's terms minus their maximum: <= 0, same slopes
+        distance = dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2) - 1.0, 0.0))
+        motion = motion - 1.0
     else:   # "potential": gamma Phi(s') - Phi(s), Phi = sum over goals of (1 if reached else exp(-d^2))
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when reward_form='potential'")
@@ -274,9 +285,10 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     ``(before (R, G), now (R, G))`` of robot-to-goal path lengths (m) -- the
     geodesic field of ``shaping_metric="geodesic"``. ``shaping_target``: what
     ``shaping_progress`` measures progress towards (module docstring).
-    ``reward_form``: ``"paper"`` (the table's per-decision terms) or
-    ``"potential"`` (the same terms without the reward for lingering; module
-    docstring); ``gamma``: the discount the potential form is written for.
+    ``reward_form``: ``"paper"`` (the table's per-decision terms),
+    ``"potential"`` or ``"offset"`` (the same terms without the reward for
+    lingering; module docstring); ``gamma``: the discount the potential form
+    is written for.
     Returns a dict term -> float; the reward is the sum of its values. (One
     env of :func:`reward_terms_batch`.)
     """

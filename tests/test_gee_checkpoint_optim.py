@@ -159,3 +159,24 @@ def test_clip_grad_norm():
     assert small["a"][0] == 0.1                         # untouched below the limit
     with pytest.raises(ValueError, match="max_norm"):
         clip_grad_norm(g, 0)
+
+
+def test_atomic_path_keeps_the_old_file_on_failure_and_leaves_no_temporary_file(tmp_path):
+    from gee.checkpoint import atomic_path, default_file_mode, write_json_atomic, write_text_atomic
+    target = tmp_path / "sub" / "out.txt"
+    write_text_atomic(target, "old")
+    assert target.read_text() == "old"
+    assert (target.stat().st_mode & 0o777) == default_file_mode()
+    with pytest.raises(RuntimeError, match="boom"):
+        with atomic_path(target) as tmp:
+            with open(tmp, "w") as f:
+                f.write("half of the new")
+            raise RuntimeError("boom")
+    assert target.read_text() == "old"                          # the old file, whole
+    assert sorted(p.name for p in target.parent.iterdir()) == ["out.txt"]   # no temporary file left
+    with atomic_path(target, suffix=".png") as a, atomic_path(target, suffix=".png") as b:
+        assert a != b and a.endswith(".png") and os.path.dirname(a) == str(target.parent)
+        for p in (a, b):
+            open(p, "w").close()
+    write_json_atomic(tmp_path / "x.json", {"a": [1, 2]})
+    assert json.loads((tmp_path / "x.json").read_text()) == {"a": [1, 2]}

@@ -207,6 +207,12 @@ def test_potential_reward_terms_on_a_constructed_situation():
                          robot_pos_before=before_pos, reward_form="paper")
     for k in ("termination", "neighbor", "collision", "shaping_progress", "shaping_goal"):
         assert t[k] == paper[k]
+    off = reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), success=False, dt=dt,
+                       robot_pos_before=before_pos, reward_form="offset")
+    assert off["distance"] == pytest.approx(5.0 * dt * (math.exp(-1.5 ** 2) - 1.0))   # goal 1 reached now
+    assert off["motion"] == pytest.approx(paper["motion"] - 1.0 * dt)
+    for k in ("termination", "neighbor", "collision", "shaping_progress", "shaping_goal"):
+        assert off[k] == paper[k]
     with pytest.raises(ValueError, match="reward_form"):
         reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), False, reward_form="hover",
                      robot_pos_before=before_pos)
@@ -216,7 +222,7 @@ def test_potential_reward_terms_on_a_constructed_situation():
         nav(reward_gamma=0.0)
 
 
-@pytest.mark.parametrize("form", ["potential", "paper"])
+@pytest.mark.parametrize("form", ["potential", "offset", "paper"])
 def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(form):
     """One robot circles 0.85 m from the last open goal at 1 m/s (without touching it: its
     0.25 m half-width leaves 0.6 m > the 0.5 m goal radius) until the time limit, or touches
@@ -241,7 +247,7 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
     n = np.arange(1, 451)
     linger_n = linger * (1 - gamma ** n) / (1 - gamma)                  # circle n decisions, time out
     later_n = linger * (1 - gamma ** (n - 1)) / (1 - gamma) + gamma ** (n - 1) * finish
-    if form == "potential":
+    if form in ("potential", "offset"):
         assert linger < 0 < finish
         assert finish > linger_n.max() and finish >= later_n.max()
     else:
