@@ -23,7 +23,11 @@ import csv
 import json
 import pathlib
 import time
+
+import numpy as np
+
 from gee.checkpoint import write_json_atomic, write_text_atomic
+from rl import load_policy
 
 HELP = "regenerate a report (navigation) from the shipped checkpoints, beside the paper's numbers"
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -55,7 +59,6 @@ def _ct(s):
 
 def _goals(result):
     """Mean fraction of goals reached per episode, with a normal 95 % interval of the mean."""
-    import numpy as np
     f = np.array([r["goals_reached"] / r["n_goals"] for r in result["episodes"]])
     half = 1.96 * f.std(ddof=1) / np.sqrt(len(f)) if len(f) > 1 else float("nan")
     return f"{100 * f.mean():.1f} % ± {100 * half:.1f}"
@@ -95,7 +98,6 @@ def _eval_rows(path: pathlib.Path):
 def _shaping(agent_path: str = None, opts: dict = None) -> str:
     """The progress-shaping options a navigation checkpoint (or its env options) was trained with, as text."""
     if opts is None:
-        from rl import load_policy
         opts = load_policy(agent_path).spec.get("extra", {}).get("env_options", {})
     if not isinstance(opts, dict) or not opts:
         return "—"
@@ -104,6 +106,8 @@ def _shaping(agent_path: str = None, opts: dict = None) -> str:
 
 
 def run(args) -> int:
+    # Imported here, not at the top: the console imports every subcommand to build its parser,
+    # and the simulator (pymunk) is not needed for `--help`.
     from multientity.evaluation import make_agent, run_episodes, summarize
 
     t_start = time.perf_counter()
@@ -144,11 +148,23 @@ def run(args) -> int:
             path = media / f"{terrain}_{name}.gif"
             res = run_episodes(env, ag, 1, args.seed, gif_path=path)
             gifs[(terrain, name)] = (path, res[0])
-    train = {name: _training_row(pathlib.Path(args.logs) / f"{name}_progress.csv") for name in ("gee", "concat")}
 
-    # ---- write ----
     write_json_atomic(media / "results.json",
                       {k: {kk: vv for kk, vv in v.items() if kk != "episodes"} for k, v in results.items()}, indent=1)
+    L = (_cross_corridor_section(args, cc, results) + _zero_shot_section(args, zs, results)
+         + _gif_section(gifs, out) + _training_section(args) + _curve_sections(args) + _ablation_section(args)
+         + ["", f"_Report generated in {time.perf_counter() - t_start:.0f} s._", ""])
+    write_text_atomic(out / "navigation.md", "\n".join(L))
+    print("\n".join(L[: 12 + len(cc)]))
+    print(f"outputs in {out}/ (navigation.md, navigation/)")
+    return 0
+
+
+NAMES = {"gee": "GEE policy", "concat": "concatenation policy", "greedy": "greedy baseline (straight lines)",
+         "greedy-grid": "greedy baseline (privileged grid paths)"}
+
+
+def _cross_corridor_section(args, cc, results):
     L = ["# Navigation (MRMG): GEE vs concatenation, zero-shot scaling", "",
          "Written by `multientity reproduce navigation` from `checkpoints/navigation_gee.npz` and "
          "`checkpoints/navigation_concat.npz`; rerun it to regenerate every number here. "
@@ -158,11 +174,9 @@ def run(args) -> int:
          "| agent | success (95 % CI) | completion time (s) | goals reached (mean ± 95 %) | paper success | "
          "paper time (s) |",
          "|---|---|---|---|---|---|"]
-    names = {"gee": "GEE policy", "concat": "concatenation policy", "greedy": "greedy baseline (straight lines)",
-             "greedy-grid": "greedy baseline (privileged grid paths)"}
     for name, s in cc.items():
         paper = PAPER_NAV.get(name)
-        L.append(f"| {names[name]} | {_pct(s)} | {_ct(s)} | {_goals(results[f'cross_corridor/{name}'])} | "
+        L.append(f"| {NAMES[name]} | {_pct(s)} | {_ct(s)} | {_goals(results[f'cross_corridor/{name}'])} | "
                  f"{'%.1f %%' % (100 * paper[0]) if paper else '—'} | {paper[1] if paper else '—'} |")
     g, c = cc["gee"]["success_ci95"], cc["concat"]["success_ci95"]
     if g[0] > c[1]:
@@ -171,29 +185,41 @@ def run(args) -> int:
         verdict = "The concatenation policy beats the GEE policy with non-overlapping 95 % intervals."
     else:
         verdict = "The 95 % success intervals of GEE and concatenation overlap: success does not separate them."
-    L += ["", verdict, "",
-          "The cross-corridor map is this project's 2D reading of the paper's test map (four 14 m corner rooms "
-          "around a cross-shaped corridor, one 2.5 m door per inner wall; `sim/terrains.py`), so the paper's "
-          "numbers are context, not a like-for-like target.", "",
-          f"## Zero-shot scaling of the GEE policy (trained on 1–4 robots, 1–4 goals; {args.zero_shot_episodes} "
-          "episodes each)", "",
-          "| terrain | robots | goals | success (95 % CI) | completion time (s) | goals reached (mean ± 95 %) |",
-          "|---|---|---|---|---|---|"]
+    return L + ["", verdict, "",
+                "The cross-corridor map is this project's 2D reading of the paper's test map (four 14 m corner "
+                "rooms around a cross-shaped corridor, one 2.5 m door per inner wall; `sim/terrains.py`), so the "
+                "paper's numbers are context, not a like-for-like target."]
+
+
+def _zero_shot_section(args, zs, results):
+    L = ["", f"## Zero-shot scaling of the GEE policy (trained on 1–4 robots, 1–4 goals; {args.zero_shot_episodes} "
+         "episodes each)", "",
+         "| terrain | robots | goals | success (95 % CI) | completion time (s) | goals reached (mean ± 95 %) |",
+         "|---|---|---|---|---|---|"]
     for (terrain, R, G), s in zs.items():
         L.append(f"| {terrain} | {R} | {G} | {_pct(s)} | {_ct(s)} | "
                  f"{_goals(results[f'zero_shot/{terrain}/{R}r{G}g'])} |")
-    L += ["", "## Dead end and blocked waypoints", ""]
+    return L
+
+
+def _gif_section(gifs, out):
+    L = ["", "## Dead end and blocked waypoints", ""]
     for (terrain, name), (path, r) in gifs.items():
         status = (f"success in {r['completion_time_s']:.1f} s" if r["success"]
                   else f"{r['goals_reached']}/{r['n_goals']} goals in 45 s")
-        L.append(f"- `{terrain}`, {names.get(name, name)}: {status} — "
+        L.append(f"- `{terrain}`, {NAMES.get(name, name)}: {status} — "
                  f"![{terrain} {name}](navigation/{path.name})")
     obs_file = out / "navigation_observations.md"
     if obs_file.is_file():
         L += ["", obs_file.read_text().strip()]
-    L += ["", "## Time to train", "",
-          "| policy | iterations | wall time (min) | agent-steps | agent-steps/s | training success at the end "
-          "(last 100 episodes, curriculum) | first time ≥ 90 % in training (min) |", "|---|---|---|---|---|---|---|"]
+    return L
+
+
+def _training_section(args):
+    train = {name: _training_row(pathlib.Path(args.logs) / f"{name}_progress.csv") for name in ("gee", "concat")}
+    L = ["", "## Time to train", "",
+         "| policy | iterations | wall time (min) | agent-steps | agent-steps/s | training success at the end "
+         "(last 100 episodes, curriculum) | first time ≥ 90 % in training (min) |", "|---|---|---|---|---|---|---|"]
     for name, tr in train.items():
         if tr is None:
             L.append(f"| {name} | (no log at {args.logs}/{name}_progress.csv) | | | | | |")
@@ -201,22 +227,28 @@ def run(args) -> int:
         first = "%.1f" % tr["first_90_train_min"] if tr["first_90_train_min"] is not None else "never"
         L.append(f"| {name} | {tr['iterations']} | {tr['time_min']:.1f} | {tr['agent_steps']:,} | "
                  f"{tr['agent_steps_per_s']:.0f} | {100 * tr['final_train_success']:.1f} % | {first} |")
-    L += ["", "Training commands and settings: `reports/navigation/<encoder>_run.json`; learning curves: "
-          "`reports/navigation/<encoder>_learning_curves.png`. Reward shaping of the shipped policies: "
-          f"GEE {_shaping(args.gee)}; concatenation {_shaping(args.concat)} (`sim/navigation.py`)."]
-    sections = (
-        ("validation", "### Choosing the shipped checkpoints: validation episodes",
-         "Checkpoints copied from the long runs (`long_run_<encoder>_*`) every 5 minutes, each evaluated on "
-         "50 cross-corridor episodes with seeds 5000 + k (`multientity eval <checkpoints> --terrain "
-         "cross_corridor --episodes 50 --seed 5000 --csv reports/navigation/<encoder>_validation.csv`). "
-         "Each encoder ships the checkpoint with the highest validation success (ties: more goals "
-         "reached); the test episodes above (seeds 1000 + k) play no part in the choice. Training is "
-         "deterministic, so the checkpoint at iteration k is what `multientity train ... --iterations k` "
-         "gives."),
-        ("test_curve", "### The same checkpoints on the test episodes",
-         "For the record, not for choosing: the checkpoints above on the first 50 test episodes "
-         "(seeds 1000 + k; `--seed 1000 --csv reports/navigation/<encoder>_test_curve.csv`)."))
-    for suffix, title, text in sections:
+    return L + ["", "Training commands and settings: `reports/navigation/<encoder>_run.json`; learning curves: "
+                "`reports/navigation/<encoder>_learning_curves.png`. Reward shaping of the shipped policies: "
+                f"GEE {_shaping(args.gee)}; concatenation {_shaping(args.concat)} (`sim/navigation.py`)."]
+
+
+CURVE_SECTIONS = (
+    ("validation", "### Choosing the shipped checkpoints: validation episodes",
+     "Checkpoints copied from the long runs (`long_run_<encoder>_*`) every 5 minutes, each evaluated on "
+     "50 cross-corridor episodes with seeds 5000 + k (`multientity eval <checkpoints> --terrain "
+     "cross_corridor --episodes 50 --seed 5000 --csv reports/navigation/<encoder>_validation.csv`). "
+     "Each encoder ships the checkpoint with the highest validation success (ties: more goals "
+     "reached); the test episodes above (seeds 1000 + k) play no part in the choice. Training is "
+     "deterministic, so the checkpoint at iteration k is what `multientity train ... --iterations k` "
+     "gives."),
+    ("test_curve", "### The same checkpoints on the test episodes",
+     "For the record, not for choosing: the checkpoints above on the first 50 test episodes "
+     "(seeds 1000 + k; `--seed 1000 --csv reports/navigation/<encoder>_test_curve.csv`)."))
+
+
+def _curve_sections(args):
+    L = []
+    for suffix, title, text in CURVE_SECTIONS:
         curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_{suffix}.csv") for name in ("gee", "concat")}
         if not any(curve_rows.values()):
             continue
@@ -232,32 +264,35 @@ def run(args) -> int:
                          f"{100 * float(r['ci95_high']):.1f}] | {ct} | "
                          f"{100 * float(r['goals_reached_fraction']):.1f} % |")
         if suffix == "validation":
-            from rl import load_policy
-            notes = []
-            for name, rows in curve_rows.items():
-                if not rows:
-                    continue
-                best = max(rows, key=lambda r: (float(r["success_rate"]), float(r["goals_reached_fraction"]),
-                                                -float(r["iteration"] or 0)))
-                shipped = load_policy(getattr(args, name)).spec.get("iteration")
-                notes.append(f"{name}: best validation at iteration {best['iteration']}, shipped iteration "
-                             f"{shipped}" + ("" if str(shipped) == best["iteration"] else " (differs!)"))
-            L += ["", "Check: " + "; ".join(notes) + "."]
+            L += ["", "Check: " + "; ".join(_best_vs_shipped(args, curve_rows)) + "."]
+    return L
+
+
+def _best_vs_shipped(args, curve_rows):
+    notes = []
+    for name, rows in curve_rows.items():
+        if not rows:
+            continue
+        best = max(rows, key=lambda r: (float(r["success_rate"]), float(r["goals_reached_fraction"]),
+                                        -float(r["iteration"] or 0)))
+        shipped = load_policy(getattr(args, name)).spec.get("iteration")
+        notes.append(f"{name}: best validation at iteration {best['iteration']}, shipped iteration "
+                     f"{shipped}" + ("" if str(shipped) == best["iteration"] else " (differs!)"))
+    return notes
+
+
+def _ablation_section(args):
     ablation = _eval_rows(pathlib.Path(args.logs) / "shaping_ablation.csv")
-    if ablation:
-        L += ["", "### Which progress shaping (GEE, equal iterations)", "",
-              "The commands are in `reports/navigation/shaping_ablation.md`; each row is one of their "
-              "checkpoints on the cross-corridor test.", "",
-              "| shaping | iteration | training time (min) | episodes | success (95 % CI) | goals reached |",
-              "|---|---|---|---|---|---|"]
-        for r in ablation:
-            L.append(f"| {_shaping(opts=json.loads(r['train_env_options']))} | "
-                     f"{r['iteration']} | {_num(r['training_min'], '%.1f')} | {r['episodes']} | "
-                     f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
-                     f"{100 * float(r['ci95_high']):.1f}] | {100 * float(r['goals_reached_fraction']):.1f} % |")
-    L += ["",
-          f"_Report generated in {time.perf_counter() - t_start:.0f} s._", ""]
-    write_text_atomic(out / "navigation.md", "\n".join(L))
-    print("\n".join(L[: 12 + len(cc)]))
-    print(f"outputs in {out}/ (navigation.md, navigation/)")
-    return 0
+    if not ablation:
+        return []
+    L = ["", "### Which progress shaping (GEE, equal iterations)", "",
+         "The commands are in `reports/navigation/shaping_ablation.md`; each row is one of their "
+         "checkpoints on the cross-corridor test.", "",
+         "| shaping | iteration | training time (min) | episodes | success (95 % CI) | goals reached |",
+         "|---|---|---|---|---|---|"]
+    for r in ablation:
+        L.append(f"| {_shaping(opts=json.loads(r['train_env_options']))} | "
+                 f"{r['iteration']} | {_num(r['training_min'], '%.1f')} | {r['episodes']} | "
+                 f"{100 * float(r['success_rate']):.1f} % [{100 * float(r['ci95_low']):.1f}, "
+                 f"{100 * float(r['ci95_high']):.1f}] | {100 * float(r['goals_reached_fraction']):.1f} % |")
+    return L

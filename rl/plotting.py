@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import os
 
+from gee.checkpoint import atomic_path
+
+from .run import read_csv
+
 
 def plot_learning_curves(csv_path, png_path) -> str:
     """Plot return, success, episode length, losses, KL/lr, entropy/explained variance.
@@ -14,7 +18,6 @@ def plot_learning_curves(csv_path, png_path) -> str:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from .trainer import read_csv
     rows = read_csv(csv_path)
     if not rows:
         raise ValueError(f"{csv_path} has no rows to plot")
@@ -52,7 +55,6 @@ def plot_learning_curves(csv_path, png_path) -> str:
 def save_figure(fig, png_path, dpi=100) -> str:
     """Write a matplotlib figure to ``png_path`` atomically (temp file + os.replace) and close it."""
     import matplotlib.pyplot as plt
-    from gee.checkpoint import atomic_path
     try:
         with atomic_path(png_path, suffix=".png") as tmp:
             fig.savefig(tmp, dpi=dpi)
