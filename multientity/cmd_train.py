@@ -154,6 +154,7 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "terrain", "shaping_metric",
                 "shaping_target", "reward_scale", "reward_form", "dtype", "seed") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
+VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
 
 
@@ -178,6 +179,9 @@ def settle_resume(args, out: pathlib.Path) -> int:
         raise ValueError("--resume: these options contradict the run in " + f"{out}: " + "; ".join(clash))
     for k in RUN_DEFINING:
         if k in stored:
+            setattr(args, k, stored[k])
+    for k in VALIDATION:            # may change between pieces, but a resume without them keeps the run's
+        if k in stored and getattr(args, k, None) == defaults.get(k):
             setattr(args, k, stored[k])
     _, spec, _ = load_checkpoint(out / "checkpoint.npz")
     return int(spec["iteration"])

@@ -170,7 +170,8 @@ class Run:
             with open(run.csv_path, newline="") as f:
                 run.rows = [r for r in csv.DictReader(f) if int(float(r["iteration"])) <= run.iteration]
         if os.path.exists(run.val_path):
-            run.val_rows = [r for r in read_csv(run.val_path) if r["iteration"] <= run.iteration]
+            run.val_rows = [dict(r, iteration=int(r["iteration"]), agent_steps=int(r["agent_steps"]))
+                            for r in read_csv(run.val_path) if r["iteration"] <= run.iteration]  # as written
         return run
 
     def _restore_env(self, spec, arrays):

@@ -129,3 +129,21 @@ def test_train_folder_guard_resume_checks_and_replay_note(tmp_path, capsys):
     err = _error_line(capsys, ["train", "navigation", "--iterations", "3", "--resume",
                                "--out", str(tmp_path / "none")])
     assert "holds no run" in err
+
+
+def test_resume_keeps_the_runs_validation_unless_told_otherwise(tmp_path, capsys):
+    """A resumed run validates as its run.json says (a resume that silently dropped validation
+    would leave a gap in validation.csv); an explicit --validate-every still wins."""
+    out = tmp_path / "run"
+    small = ["--envs", "2", "--steps-per-env", "8", "--num-mini-batches", "2", "--num-learning-epochs", "1",
+             "--robots", "1-2", "--goals", "1", "--terrain", "open", "--validate-every", "1",
+             "--validate-episodes", "1", "--out", str(out)]
+    assert cli.main(["train", "navigation", "--iterations", "1"] + small) == 0
+    assert cli.main(["train", "navigation", "--iterations", "2", "--resume", "--out", str(out)]) == 0
+    rows = (out / "validation.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
+    assert cli.main(["train", "navigation", "--iterations", "4", "--resume", "--validate-every", "3",
+                     "--out", str(out)]) == 0
+    rows = (out / "validation.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3", "4"]      # every 3rd, and the end
+    capsys.readouterr()
