@@ -16,7 +16,10 @@ towards the greedy matching):
 Rounds alternate the two so that a change of machine load hits both alike;
 the medians and their ratio are printed. Goal: training >= 0.6 x sim-only.
 ``--profile N`` adds the N most expensive functions of one training
-iteration (cProfile, cumulative time). Timings on a shared machine are noisy:
+iteration (cProfile, cumulative time). ``--against REV`` also times the
+training of another commit of this repository (checked out into a temporary
+git worktree, run in a subprocess with the same settings) in the same rounds,
+and prints this tree's training speed over that commit's. Timings on a shared machine are noisy:
 compare ratios from one run, not figures from different runs.
 """
 
@@ -27,6 +30,8 @@ import cProfile
 import io
 import os
 import pstats
+import subprocess
+import sys
 import tempfile
 import time
 
@@ -73,6 +78,31 @@ def training(n_envs, steps_per_env, iterations, seed, profile=None):
     return s["agent_steps"] / s["last"]["time_s"]
 
 
+# Run in a subprocess on another source tree (PYTHONPATH first): the same measurement as training().
+_OTHER = """
+import os, sys, tempfile
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+import numpy as np, sim
+from rl import PPOConfig, train
+envs, steps, its, seed = map(int, sys.argv[1:5])
+venv = sim.make_vec("navigation", n_envs=envs, seed=seed, record=False, n_robots=(1, 4), n_goals=(1, 4),
+                    terrain="curriculum", shaping_metric="geodesic", shaping_target="matching")
+with tempfile.TemporaryDirectory() as out:
+    s = train(venv, out, iterations=its, config=PPOConfig(num_steps_per_env=steps),
+              network={"encoder": "gee", "dtype": np.float32}, seed=seed, verbose=False, plot=False,
+              checkpoint_every=10 ** 6)
+print(s["agent_steps"] / s["last"]["time_s"])
+"""
+
+
+def training_other(src, n_envs, steps_per_env, iterations, seed):
+    """Agent-steps/s of the same training run on the source tree ``src`` (a subprocess)."""
+    env = dict(os.environ, PYTHONPATH=src, OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", _OTHER, str(n_envs), str(steps_per_env), str(iterations), str(seed)],
+                         env=env, cwd=src, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--envs", type=int, default=16)
@@ -81,13 +111,38 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="print the N top functions of training")
+    ap.add_argument("--against", metavar="REV", help="also time the training of this git revision")
     args = ap.parse_args(argv)
-    sims, trains = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        other = None
+        if args.against:
+            other = os.path.join(tmp, "src")
+            repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            subprocess.run(["git", "-C", repo, "worktree", "add", "--detach", "-q", other, args.against], check=True)
+        try:
+            sims, trains, others = _rounds(args, other)
+        finally:
+            if other:
+                subprocess.run(["git", "-C", repo, "worktree", "remove", "--force", other], check=False)
+    _summary(args, sims, trains, others)
+    return 0
+
+
+def _rounds(args, other):
+    sims, trains, others = [], [], []
     for r in range(args.rounds):
         sims.append(sim_only(args.envs, args.steps_per_env * args.iterations, args.seed + r))
         trains.append(training(args.envs, args.steps_per_env, args.iterations, args.seed + r))
-        print(f"round {r + 1}: sim only {sims[-1]:,.0f} agent-decisions/s, training {trains[-1]:,.0f} "
-              f"agent-steps/s", flush=True)
+        line = (f"round {r + 1}: sim only {sims[-1]:,.0f} agent-decisions/s, training {trains[-1]:,.0f} "
+                "agent-steps/s")
+        if other:
+            others.append(training_other(other, args.envs, args.steps_per_env, args.iterations, args.seed + r))
+            line += f", training at {args.against} {others[-1]:,.0f} agent-steps/s"
+        print(line, flush=True)
+    return sims, trains, others
+
+
+def _summary(args, sims, trains, others):
     s_med, t_med = float(np.median(sims)), float(np.median(trains))
     print(f"navigation, {args.envs} envs x 1-4 robots, curriculum, {args.steps_per_env} steps per env per "
           f"iteration: sim only {s_med:,.0f} agent-decisions/s, training {t_med:,.0f} agent-steps/s "
@@ -95,6 +150,10 @@ def main(argv=None):
     ratio = t_med / s_med
     print(f"training / sim only: {ratio:.2f}; goal >= 0.6: {'met' if ratio >= 0.6 else 'NOT met'} "
           "(noisy shared machine; rerun to compare)")
+    if others:
+        o_med = float(np.median(others))
+        print(f"training at {args.against}: {o_med:,.0f} agent-steps/s; this tree / {args.against}: "
+              f"{t_med / o_med:.2f} (medians of {args.rounds} rounds, same settings, same rounds)")
     if args.profile:
         prof = cProfile.Profile()
         training(args.envs, args.steps_per_env, 1, args.seed, profile=prof)
@@ -104,7 +163,6 @@ def main(argv=None):
         start = next(i for i, ln in enumerate(lines) if ln.lstrip().startswith("ncalls"))
         print(f"cProfile of one training iteration (top {args.profile} by cumulative time):")
         print("\n".join(lines[start:start + args.profile + 1]))
-    return 0
 
 
 if __name__ == "__main__":
