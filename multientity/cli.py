@@ -82,6 +82,17 @@ def check_writable_folder(path, name="--out") -> None:
         raise ValueError(f"{name} {os.fspath(path)!r} is not a writable folder: {err.strerror or err}") from None
 
 
+def report_folder(args, default: str, shipped) -> str:
+    """Where a report command writes: ``--out``, else ``default`` (under ``runs/``); the checkout's
+    ``shipped`` reports folder only with ``--update-reports`` (a quick look must not overwrite it)."""
+    if args.update_reports and args.out is not None:
+        raise ValueError("--out and --update-reports exclude each other (--update-reports writes to "
+                         f"{os.fspath(shipped)})")
+    out = os.fspath(shipped) if args.update_reports else (args.out or default)
+    check_writable_folder(out)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a subcommand; user errors -> one line ``multientity <cmd>: error: ...`` and exit 2.
 

@@ -2,8 +2,9 @@
 both driving the same pymunk cuboids through the same low-level tracking at
 the same 10 Hz decision rate.
 
-    multientity compare-mpc                          # 10 trials x {4, 10} cuboids, writes reports/centroid.md
+    multientity compare-mpc                          # 10 trials x {4, 10} cuboids: runs/compare_mpc/centroid.md
     multientity compare-mpc --trials 2 --robots 4    # a quick look
+    multientity compare-mpc --update-reports         # regenerate the shipped reports/centroid.md
 
 For each robot count and trial k (the env's ``reset(seed + k)``: both
 controllers start from the same spawn) it runs the RL policy
@@ -29,7 +30,9 @@ import pathlib
 import time
 
 import numpy as np
+
 from gee.checkpoint import write_text_atomic
+from multientity.cli import report_folder
 from rl.plotting import save_figure
 
 HELP = "RL vs MPC on the centroid task: the paper's table, compute-vs-R plot, GIFs"
@@ -53,7 +56,11 @@ def add_arguments(parser):
     parser.add_argument("--scaling", type=int, nargs="*", default=[2, 4, 6, 8, 10],
                         help="robot counts for the compute-vs-R plot (empty: skip)")
     parser.add_argument("--scaling-steps", type=int, default=30, help="decisions per robot count in the plot")
-    parser.add_argument("--out", default=str(ROOT / "reports"), help="report folder")
+    parser.add_argument("--out", default=None,
+                        help="report folder (default runs/compare_mpc; the shipped reports: --update-reports)")
+    parser.add_argument("--update-reports", action="store_true",
+                        help=f"write into this checkout's reports/ folder ({ROOT / 'reports'}), replacing the "
+                             "committed report")
     parser.add_argument("--no-gif", action="store_true")
 
 
@@ -78,7 +85,7 @@ def run(args) -> int:
     if args.trials < 1 or any(r < 1 for r in args.robots):
         raise ValueError("--trials and --robots must be >= 1")
     policy, env_opts = _centroid_policy(pathlib.Path(args.checkpoint))
-    out = pathlib.Path(args.out)
+    out = pathlib.Path(report_folder(args, "runs/compare_mpc", ROOT / "reports"))
     media = out / "centroid"
     media.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -178,7 +185,7 @@ def _plot_scaling(scaling, media):
 def _report(args, rows, scaling, t_start):
     """The lines of reports/centroid.md."""
     L = ["# Centroid control: RL vs MPC", "",
-         "Written by `multientity compare-mpc` from `checkpoints/centroid_gee.npz`; rerun it to regenerate every "
+         "Written by `multientity compare-mpc --update-reports` from `checkpoints/centroid_gee.npz`; rerun it to regenerate every "
          f"number. {args.trials} seeded trials per row (trial k = `reset(seed={args.seed} + k)`, the same spawn for "
          f"both controllers), {args.time_limit:g} s episodes, spawn 5–15 m from the goal. Both controllers drive the "
          "same pymunk cuboids through the same force-limited tracking at 10 Hz. Compute is the mean per control "

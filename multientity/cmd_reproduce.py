@@ -1,8 +1,9 @@
 """``multientity reproduce navigation``: the navigation report, from the
 shipped checkpoints, beside the paper's numbers.
 
-    multientity reproduce navigation                  # writes reports/navigation.md (+ reports/navigation/)
-    multientity reproduce navigation --episodes 20    # a quick look
+    multientity reproduce navigation                   # runs/reproduce_navigation/navigation.md (+ navigation/)
+    multientity reproduce navigation --episodes 20     # a quick look
+    multientity reproduce navigation --update-reports  # regenerate the shipped reports/navigation.md
 
 It evaluates, on the same seeded episodes (episode k = ``reset(seed + k)``):
 - the cross-corridor test (4 robots in one corner, goals in the other three)
@@ -27,6 +28,7 @@ import time
 import numpy as np
 
 from gee.checkpoint import write_json_atomic, write_text_atomic
+from multientity.cli import report_folder
 from rl import load_policy
 
 HELP = "regenerate a report (navigation) from the shipped checkpoints, beside the paper's numbers"
@@ -43,7 +45,11 @@ def add_arguments(parser):
     parser.add_argument("--concat", default=str(ROOT / "checkpoints" / "navigation_concat.npz"))
     parser.add_argument("--logs", default=str(ROOT / "reports" / "navigation"),
                         help="folder with <encoder>_progress.csv training logs")
-    parser.add_argument("--out", default=str(ROOT / "reports"), help="report folder")
+    parser.add_argument("--out", default=None,
+                        help="report folder (default runs/reproduce_navigation; the shipped reports: --update-reports)")
+    parser.add_argument("--update-reports", action="store_true",
+                        help=f"write into this checkout's reports/ folder ({ROOT / 'reports'}), replacing the "
+                             "committed report")
 
 
 def _pct(s):
@@ -111,7 +117,7 @@ def run(args) -> int:
     from multientity.evaluation import make_agent, run_episodes, summarize
 
     t_start = time.perf_counter()
-    out = pathlib.Path(args.out)
+    out = pathlib.Path(report_folder(args, "runs/reproduce_navigation", ROOT / "reports"))
     media = out / "navigation"
     media.mkdir(parents=True, exist_ok=True)
     for name in ("gee", "concat"):
@@ -166,7 +172,7 @@ NAMES = {"gee": "GEE policy", "concat": "concatenation policy", "greedy": "greed
 
 def _cross_corridor_section(args, cc, results):
     L = ["# Navigation (MRMG): GEE vs concatenation, zero-shot scaling", "",
-         "Written by `multientity reproduce navigation` from `checkpoints/navigation_gee.npz` and "
+         "Written by `multientity reproduce navigation --update-reports` from `checkpoints/navigation_gee.npz` and "
          "`checkpoints/navigation_concat.npz`; rerun it to regenerate every number here. "
          f"Episode k of every evaluation is `reset(seed={args.seed} + k)`, so all agents face the same episodes. "
          "Success intervals are Wilson 95 %; completion time is the mean ± std over successful episodes.", "",

@@ -147,3 +147,16 @@ def test_resume_keeps_the_runs_validation_unless_told_otherwise(tmp_path, capsys
     rows = (out / "validation.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3", "4"]      # every 3rd, and the end
     capsys.readouterr()
+
+
+def test_report_commands_write_under_runs_unless_told_to_update_the_shipped_reports(tmp_path, monkeypatch, capsys):
+    """A quick look (`compare-mpc --trials 1`) must not overwrite the committed reports/."""
+    shipped = (ROOT / "reports" / "centroid.md").read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["compare-mpc", "--trials", "1", "--robots", "2", "--time-limit", "0.5", "--scaling",
+                     "--no-gif"]) == 0
+    assert (tmp_path / "runs" / "compare_mpc" / "centroid.md").is_file()
+    assert (ROOT / "reports" / "centroid.md").read_bytes() == shipped
+    for cmd in (["compare-mpc"], ["reproduce", "navigation"]):
+        err = _error_line(capsys, cmd + ["--update-reports", "--out", str(tmp_path / "x")])
+        assert "--out and --update-reports exclude each other" in err, cmd
