@@ -4,15 +4,36 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from gee.checkpoint import atomic_path
 
 from .run import read_csv
 
 
-def plot_learning_curves(csv_path, png_path) -> str:
-    """Plot return, success, episode length, losses, KL/lr, entropy/explained variance.
+def smooth(values, window: int):
+    """Trailing mean over the last ``window`` finite values (NaN where none yet): the line drawn over
+    the raw curve. ``values`` (T,) -> (T,)."""
+    v = np.asarray(values, float)
+    ok = np.isfinite(v)
+    c = np.concatenate([[0.0], np.cumsum(np.where(ok, v, 0.0))])
+    n = np.concatenate([[0], np.cumsum(ok)])
+    lo = np.maximum(np.arange(1, len(v) + 1) - window, 0)
+    cnt = n[1:] - n[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, (c[1:] - c[lo]) / cnt, np.nan)
 
-    csv_path: a trainer ``progress.csv``; png_path: output file (written atomically). Returns png_path.
+
+def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
+    """Plot return, success (+ validation, curriculum level), episode length, losses, KL/lr, entropy.
+
+    csv_path: a trainer ``progress.csv``; a ``validation.csv`` beside it adds the
+    validation success as markers. Episode statistics are drawn once the
+    window holds ``min_episodes`` ended episodes (the first rows average one
+    or two episodes), raw (thin) with a trailing mean over ~2 % of the run on
+    top; dashed vertical lines mark resumes from a checkpoint. The x axis is
+    millions of agent-steps. png_path: output file (written atomically).
+    Returns png_path.
     """
     import matplotlib
     matplotlib.use("Agg", force=False)
@@ -21,33 +42,58 @@ def plot_learning_curves(csv_path, png_path) -> str:
     rows = read_csv(csv_path)
     if not rows:
         raise ValueError(f"{csv_path} has no rows to plot")
-    col = {k: [r[k] for r in rows] for k in rows[0]}
-    x = col["agent_steps"]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
-    panels = [("return_mean", "team return (window mean)"), ("success_rate", "success rate"),
-              ("episode_length_mean", "episode length (decisions)")]
-    for ax, (k, title) in zip(axes[0], panels):
-        ax.plot(x, col[k])
+    col = {k: np.array([r.get(k, np.nan) for r in rows], float) for k in rows[0]}
+    x = col["agent_steps"] / 1e6
+    early = col["episodes"] < min_episodes
+    window = max(1, len(rows) // 50)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+
+    def episodic(ax, k, title, color="C0", label=None):
+        y = np.where(early, np.nan, col[k])
+        ax.plot(x, y, color=color, alpha=0.3, lw=0.8)
+        ax.plot(x, smooth(y, window), color=color, lw=1.8, label=label)
         ax.set_title(title)
+    episodic(axes[0, 0], "return_mean", "team return (window mean)")
+    ax = axes[0, 1]
+    episodic(ax, "success_rate", "success rate", label="training (window)")
+    if np.isfinite(col.get("goal_fraction_mean", np.full(len(x), np.nan))).any():
+        episodic(ax, "goal_fraction_mean", "success rate", color="C2", label="goals reached (window)")
+    val = os.path.join(os.path.dirname(os.path.abspath(csv_path)), "validation.csv")
+    if os.path.isfile(val):
+        vrows = read_csv(val)
+        if vrows and "success_rate" in vrows[0]:
+            ax.plot([r["agent_steps"] / 1e6 for r in vrows], [r["success_rate"] for r in vrows], "o-",
+                    color="C3", ms=4, lw=1, label="validation")
+    ax.set_ylim(-0.02, 1.02)
+    if np.isfinite(col.get("level_mean", np.full(len(x), np.nan))).any():
+        lv = ax.twinx()
+        lv.plot(x, np.where(early, np.nan, col["level_mean"]), color="0.5", lw=1, ls=":", label="level")
+        lv.set_ylabel("curriculum level (dotted)")
+    ax.legend(loc="lower right", fontsize=8)
+    episodic(axes[0, 2], "episode_length_mean", "episode length (decisions)")
     ax = axes[1, 0]
     ax.plot(x, col["surrogate_loss"], label="surrogate")
     ax.plot(x, col["value_loss"], label="value")
     ax.set_yscale("symlog", linthresh=1e-3)
-    ax.legend()
+    ax.legend(fontsize=8)
     ax.set_title("losses")
     ax = axes[1, 1]
-    ax.semilogy(x, col["kl"], label="KL(old||new)")
-    ax.semilogy(x, col["learning_rate"], label="learning rate")
-    ax.legend()
+    ax.semilogy(x, col["kl"], label="KL(old||new)", lw=0.8)
+    ax.semilogy(x, col["learning_rate"], label="learning rate", lw=0.8)
+    ax.legend(fontsize=8)
     ax.set_title("KL and learning rate")
     ax = axes[1, 2]
     ax.plot(x, col["entropy"], label="entropy (nats)")
     ax.plot(x, col["explained_variance"], label="explained variance")
-    ax.legend()
+    ax.legend(fontsize=8)
     ax.set_title("entropy, explained variance")
+    resumes = x[col["resumed"] == 1] if "resumed" in col else []
     for ax in axes.flat:
-        ax.set_xlabel("agent steps")
+        for r in resumes:
+            ax.axvline(r, color="k", ls="--", lw=0.7, alpha=0.5)
+        ax.set_xlabel("agent-steps (millions)" + ("; dashed: resumed" if len(resumes) else ""))
         ax.grid(alpha=0.3)
+        ax.locator_params(axis="x", nbins=6)
     fig.tight_layout()
     return save_figure(fig, png_path, dpi=90)
 

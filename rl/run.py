@@ -32,11 +32,12 @@ from .ppo import PPO, PPOConfig, RolloutStorage
 # ``stats_window``) that return_mean, success_rate and episode_length_mean
 # average over, not a running total. goal_fraction_mean: mean over the window
 # of goals_reached / n_goals (tasks whose episodes report them, else empty);
-# level_mean: mean curriculum level the episodes were played at.
+# level_mean: mean curriculum level the episodes were played at; resumed: 1 on the
+# first iteration after a resume from a checkpoint, else empty.
 CSV_FIELDS = ["iteration", "agent_steps", "env_steps", "time_s", "agent_steps_per_s", "episodes",
               "return_mean", "success_rate", "episode_length_mean", "surrogate_loss", "value_loss",
               "entropy", "kl", "clip_fraction", "explained_variance", "learning_rate", "grad_norm",
-              "goal_fraction_mean", "level_mean"]
+              "goal_fraction_mean", "level_mean", "resumed"]
 WINDOW_FIELDS = ("return", "success", "length", "goal_fraction", "level")     # one ended episode
 
 
@@ -118,6 +119,7 @@ class Run:
         self.iteration = self.agent_steps = self.env_steps = 0
         self.elapsed = 0.0                      # training wall time (s), validation excluded
         self.rows, self.val_rows, self.obs = [], [], None
+        self.just_resumed = False               # marks the next CSV row (the plot draws resumes)
         self.ckpt_path = os.path.join(self.out_dir, "checkpoint.npz")
         self.csv_path = os.path.join(self.out_dir, "progress.csv")
         self.val_path = os.path.join(self.out_dir, "validation.csv")
@@ -166,6 +168,7 @@ class Run:
             run.window.append((float(values[0]), bool(values[1]), float(values[2]), float(values[3]),
                                float(values[4])))
         run.obs = run._restore_env(spec, arrays)
+        run.just_resumed = True
         if os.path.exists(run.csv_path):        # keep the rows up to the checkpoint, verbatim
             with open(run.csv_path, newline="") as f:
                 run.rows = [r for r in csv.DictReader(f) if int(float(r["iteration"])) <= run.iteration]
@@ -240,7 +243,8 @@ class Run:
         row = {"iteration": self.iteration, "agent_steps": self.agent_steps, "env_steps": self.env_steps,
                "time_s": self.elapsed, "agent_steps_per_s": live_steps / seconds, "episodes": len(w),
                "return_mean": mean(0), "success_rate": mean(1), "episode_length_mean": mean(2),
-               "goal_fraction_mean": mean(3), "level_mean": mean(4)}
+               "goal_fraction_mean": mean(3), "level_mean": mean(4), "resumed": 1 if self.just_resumed else ""}
+        self.just_resumed = False
         row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
                                           "explained_variance", "learning_rate", "grad_norm")})
         self.rows.append(row)

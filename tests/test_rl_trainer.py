@@ -267,3 +267,21 @@ def test_time_outs_bootstrap_from_final_obs_and_terminations_do_not(tmp_path, mo
             np.testing.assert_allclose(final_v[time_out], ac0.forward(fo)["value"], rtol=1e-12)
             n_time_outs += int(time_out.sum())
     assert n_time_outs > 0, "the test episode length must produce time-outs"
+
+
+def test_smooth_is_a_trailing_mean_of_the_finite_values():
+    from rl.plotting import smooth
+    y = np.array([np.nan, 1.0, 3.0, np.nan, 5.0, 7.0])
+    np.testing.assert_allclose(smooth(y, 2), [np.nan, 1.0, 2.0, 3.0, 5.0, 6.0])
+    np.testing.assert_allclose(smooth(y, 1), [np.nan, 1.0, 3.0, np.nan, 5.0, 7.0])
+
+
+def test_a_resumed_run_marks_its_first_row_and_the_curves_draw_it(tmp_path):
+    from rl.plotting import plot_learning_curves
+    train(_env(), tmp_path / "r", iterations=2, config=CFG, network=NET, seed=3, verbose=False, plot=False)
+    s = train(_env(), tmp_path / "r", iterations=4, seed=3, resume=True, verbose=False, plot=False)
+    rows = list(csv.DictReader(open(s["csv"])))
+    assert [r["resumed"] for r in rows] == ["", "", "1", ""]
+    (tmp_path / "r" / "validation.csv").write_text("iteration,agent_steps,time_s,success_rate\n2,64,1.0,0.5\n")
+    png = plot_learning_curves(s["csv"], tmp_path / "r" / "curves.png")
+    assert os.path.getsize(png) > 10_000
