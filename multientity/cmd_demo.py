@@ -1,5 +1,10 @@
 """``multientity demo``: one navigation episode (3 robots, 5 goals) on open
-terrain with the shipped GEE policy, written as a GIF.
+terrain with the shipped GEE policy, written as a GIF, and the success rate
+of the same policy over ``--episodes`` seeded episodes of the same setting
+(seeds ``seed + k``, stepped together in one batch).
+
+    multientity demo                              # the GIF of seed 0, and the success rate over 20 episodes
+    multientity demo --episodes 100 --no-gif      # the success rate over 100 episodes
 
 Until a trained policy is shipped at ``checkpoints/navigation_gee.npz`` the
 demo says so and runs the scripted greedy baseline (``sim.baseline``) in the
@@ -24,11 +29,15 @@ def add_arguments(parser):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/demo", help="output folder")
     parser.add_argument("--no-gif", action="store_true", help="skip writing the GIF")
+    parser.add_argument("--episodes", type=int, default=20,
+                        help="seeded episodes (seed + k) for the success rate, in one batch (0: skip)")
 
 
 def run(args) -> int:
-    from multientity.evaluation import make_agent
+    from multientity.evaluation import format_summary, make_agent, run_episodes, run_episodes_batched, summarize
 
+    if args.episodes < 0:
+        raise ValueError(f"--episodes must be >= 0, got {args.episodes}")
     t0 = time.perf_counter()
     ckpt = pathlib.Path(args.checkpoint)
     options = dict(n_robots=args.robots, n_goals=args.goals, terrain=args.terrain, record=not args.no_gif)
@@ -56,5 +65,16 @@ def run(args) -> int:
     if not args.no_gif:
         gif = env.render(path=str(out / "episode.gif"))
         print(f"wrote {gif}")
+    if args.episodes:
+        spec = getattr(agent, "spec", None)
+        if spec is not None:        # a policy: the options it was trained with, this setting on top
+            kw = dict(spec.get("extra", {}).get("env_options", {}), **dict(options, record=False))
+            kw.setdefault("reward_form", "paper")
+            results = run_episodes_batched(kw, agent, args.episodes, args.seed)
+        else:                       # the scripted baseline is bound to its env: one episode after another
+            results = run_episodes(env, agent, args.episodes, args.seed)
+        how = "one batch" if spec is not None else "one after another"
+        print(format_summary(f"{who} over {args.episodes} episodes (seeds {args.seed}-{args.seed + args.episodes - 1},"
+                             f" {how})", summarize(results)))
     print(f"outputs in {out}/ ({time.perf_counter() - t0:.1f} s)")
     return 0

@@ -29,10 +29,27 @@ def test_console_script_entry_point_and_bad_command():
 
 
 def test_demo_runs_and_writes_a_gif(tmp_path, capsys):
-    assert cli.main(["demo", "--out", str(tmp_path)]) == 0
+    assert cli.main(["demo", "--out", str(tmp_path), "--episodes", "4"]) == 0
     out = capsys.readouterr().out
     assert "success:" in out and "completion time" in out
+    assert "over 4 episodes (seeds 0-3, one batch): success" in out
     assert (tmp_path / "episode.gif").stat().st_size > 1000
+
+
+def test_demo_success_rate_counts_the_seeded_episodes(tmp_path, capsys):
+    """The batch's success rate equals that of the same seeds played one by one (the first
+    episode is the GIF's); --episodes 0 skips it; a negative count is a user error."""
+    from multientity.evaluation import make_agent, run_episodes, summarize
+    assert cli.main(["demo", "--no-gif", "--out", str(tmp_path), "--episodes", "3", "--seed", "7"]) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if "over 3 episodes" in ln][0]
+    env, policy, _ = make_agent(str(ROOT / "checkpoints" / "navigation_gee.npz"),
+                                dict(n_robots=3, n_goals=5, terrain="open", record=False))
+    s = summarize(run_episodes(env, policy, 3, 7))
+    assert f"success {s['success_rate']:.1%}" in line
+    assert cli.main(["demo", "--no-gif", "--out", str(tmp_path), "--episodes", "0"]) == 0
+    assert "episodes (seeds" not in capsys.readouterr().out
+    assert "--episodes must be >= 0" in _error_line(capsys, ["demo", "--no-gif", "--episodes", "-1",
+                                                             "--out", str(tmp_path)])
 
 
 def test_demo_refuses_a_bad_checkpoint(tmp_path):
