@@ -4,7 +4,10 @@ Each subcommand lives in its own module ``multientity/cmd_<name>.py`` that
 defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``
 (and ``OUT_IS_FILE = True`` when its ``--out`` names a file, not a folder).
 Only subcommands whose module exists are listed, so ``multientity --help``
-shows exactly what the checkout can do.
+shows exactly what the checkout can do. Building the parser imports every
+subcommand module, and with it ``sim``, ``rl`` and scipy (about 1 s); only
+gRPC (``hub``, ``deploy``) and matplotlib are left to the commands that use
+them.
 """
 
 from __future__ import annotations
@@ -14,6 +17,9 @@ import importlib
 import importlib.util
 import os
 import sys
+import tempfile
+
+from multientity import __version__
 
 # Single-threaded BLAS unless the user says otherwise. This project's matmuls
 # are small (tens to thousands of rows); OpenBLAS's threads spin-wait, and on
@@ -46,8 +52,6 @@ def available_subcommands() -> dict[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from multientity import __version__
-
     parser = argparse.ArgumentParser(
         prog="multientity",
         description="Multi-robot RL with permutation-invariant Global Entity Encoders "
@@ -73,7 +77,6 @@ USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryEr
 
 def check_writable_folder(path, name="--out") -> None:
     """Create ``path`` (a folder) if needed and prove a file can be written in it; ValueError otherwise."""
-    import tempfile
     try:
         os.makedirs(path, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):

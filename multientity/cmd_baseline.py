@@ -11,13 +11,15 @@ output folder it names at the end. Episode ``k`` uses ``reset(seed=seed + k)``.
 from __future__ import annotations
 
 import pathlib
+
 from gee.checkpoint import write_json_atomic
+from multientity.evaluation import (add_episode_arguments, episode_env_kwargs, format_summary, make_agent,
+                                    run_episodes, summarize)
 
 HELP = "evaluate the scripted greedy nearest-goal navigation baseline (success rate, completion time)"
 
 
 def add_arguments(parser):
-    from multientity.evaluation import add_episode_arguments
     add_episode_arguments(parser, terrain="open", episodes=100, seed=0,
                           out_help="output folder (default runs/baseline_<terrain>_<planner>)")
     parser.add_argument("--planner", choices=("straight", "grid"), default="straight",
@@ -25,7 +27,6 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from multientity.evaluation import episode_env_kwargs, format_summary, make_agent, run_episodes, summarize
 
     env_kwargs = episode_env_kwargs(args, record=bool(args.gif))
     R, G = env_kwargs["n_robots"], env_kwargs["n_goals"]

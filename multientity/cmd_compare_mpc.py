@@ -31,8 +31,11 @@ import time
 
 import numpy as np
 
+import sim
 from gee.checkpoint import write_text_atomic
 from multientity.cli import report_folder
+from multientity.mpc_driver import MPCController, run_episode
+from rl import load_policy
 from rl.plotting import save_figure
 
 HELP = "RL vs MPC on the centroid task: the paper's table, compute-vs-R plot, GIFs"
@@ -77,11 +80,6 @@ def _fmt(values, fmt):
 
 
 def run(args) -> int:
-    # Imported here, not at the top: `multientity --help` imports every subcommand module, and
-    # these and rl (pymunk, scipy) would make it ~2 s slower.
-    import sim
-    from multientity.mpc_driver import MPCController, run_episode
-
     if args.trials < 1 or any(r < 1 for r in args.robots):
         raise ValueError("--trials and --robots must be >= 1")
     policy, env_opts = _centroid_policy(pathlib.Path(args.checkpoint))
@@ -113,7 +111,6 @@ def run(args) -> int:
 def _centroid_policy(ckpt):
     """The policy of checkpoint ``ckpt`` and its env options (without n_robots); it must be a
     centroid policy."""
-    from rl import load_policy                            # scipy: see run
     policy = load_policy(ckpt)
     extra = policy.spec.get("extra", {})
     if extra.get("task") != "centroid":

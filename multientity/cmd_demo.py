@@ -16,6 +16,8 @@ from __future__ import annotations
 import pathlib
 import time
 
+from multientity.evaluation import format_summary, make_agent, run_episodes, run_episodes_batched, summarize
+
 HELP = "run one navigation episode (3 robots, 5 goals) with the shipped policy and write a GIF"
 DEFAULT_CHECKPOINT = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "navigation_gee.npz"
 
@@ -34,7 +36,6 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from multientity.evaluation import format_summary, make_agent, run_episodes, run_episodes_batched, summarize
 
     if args.episodes < 0:
         raise ValueError(f"--episodes must be >= 0, got {args.episodes}")

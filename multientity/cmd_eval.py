@@ -19,13 +19,16 @@ from __future__ import annotations
 
 import json
 import pathlib
+
 from gee.checkpoint import write_json_atomic
+from multientity.evaluation import (add_episode_arguments, episode_env_kwargs, format_summary, make_agent,
+                                    run_episodes, summarize)
+from rl.trainer import write_csv_atomic
 
 HELP = "evaluate a policy checkpoint or the greedy baseline on seeded navigation episodes"
 
 
 def add_arguments(parser):
-    from multientity.evaluation import add_episode_arguments
     parser.add_argument("agent", nargs="+", help="policy checkpoint(s) (.npz), 'greedy' or 'greedy-grid'")
     add_episode_arguments(parser, terrain="cross_corridor", episodes=200, seed=1000,
                           out_help="output folder (default runs/eval_<agent>_<terrain>)")
@@ -37,8 +40,6 @@ CSV_FIELDS = ["agent", "iteration", "training_min", "agent_steps", "episodes", "
 
 
 def run(args) -> int:
-    from multientity.evaluation import episode_env_kwargs, format_summary, make_agent, run_episodes, summarize
-    from rl.trainer import write_csv_atomic
 
     env_kwargs = episode_env_kwargs(args, record=args.gif)
     several = len(args.agent) > 1

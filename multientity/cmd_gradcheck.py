@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from gee import (ELU, MLP, ActorCritic, ConcatEncoder, GlobalEntityEncoder, Linear, MaskedMaxPool, ReLU, Tanh,
+                 gradcheck, rel_error, rel_error_norm)
+
 HELP = "check every hand-written gradient against centred finite differences (float64)"
 
 
@@ -19,8 +22,6 @@ def _row(name, err, tol):
 
 
 def run(args) -> int:
-    from gee import (ELU, MLP, ActorCritic, ConcatEncoder, GlobalEntityEncoder, Linear, MaskedMaxPool,
-                     ReLU, Tanh, gradcheck, rel_error, rel_error_norm)
 
     rng = np.random.default_rng(args.seed)
     ok = True

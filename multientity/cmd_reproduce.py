@@ -29,6 +29,7 @@ import numpy as np
 
 from gee.checkpoint import write_json_atomic, write_text_atomic
 from multientity.cli import report_folder
+from multientity.evaluation import make_agent, run_episodes, summarize
 from rl import load_policy
 
 HELP = "regenerate a report (navigation) from the shipped checkpoints, beside the paper's numbers"
@@ -112,10 +113,6 @@ def _shaping(agent_path: str = None, opts: dict = None) -> str:
 
 
 def run(args) -> int:
-    # Imported here, not at the top: the console imports every subcommand to build its parser,
-    # and the simulator (pymunk) is not needed for `--help`.
-    from multientity.evaluation import make_agent, run_episodes, summarize
-
     t_start = time.perf_counter()
     out = pathlib.Path(report_folder(args, "runs/reproduce_navigation", ROOT / "reports"))
     media = out / "navigation"

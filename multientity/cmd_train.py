@@ -32,11 +32,16 @@ import argparse
 import dataclasses
 import json
 import pathlib
+import shutil
+
+import numpy as np
 
 import sim
-from rl import PPOConfig
-from sim.navigation import REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 from gee.checkpoint import write_json_atomic
+from multientity.evaluation import run_episodes_batched, summarize
+from rl import PPOConfig, train
+from rl.policy import load_checkpoint
+from sim.navigation import REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
 
@@ -133,7 +138,6 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     """Policy -> {success_rate, goals_reached_fraction, completion_time_mean_s} on the paper's
     test layout (4 robots in one corner room, goals in the other three), episodes
     ``seed + k``, batched; the training options fix the observation layout."""
-    from multientity.evaluation import run_episodes_batched, summarize
 
     if episodes < 1:
         raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
@@ -167,7 +171,6 @@ def _defaults(task):
 def settle_resume(args, out: pathlib.Path) -> int:
     """On --resume: take the run's options from its run.json, refuse contradicting ones, and
     return the iteration of its checkpoint (whose later CSV rows are replayed)."""
-    from rl.policy import load_checkpoint
     if not (out / "checkpoint.npz").is_file() or not (out / "run.json").is_file():
         raise ValueError(f"--resume: {out} holds no run to continue (checkpoint.npz and run.json)")
     stored = json.loads((out / "run.json").read_text())["settings"]
@@ -194,7 +197,6 @@ def prepare_folder(args, out: pathlib.Path) -> None:
     if not args.overwrite:
         raise ValueError(f"{out} already holds files; continue it with --resume, start afresh with "
                          f"--overwrite, or choose another --out")
-    import shutil
     for name in RUN_FILES:
         (out / name).unlink(missing_ok=True)
     shutil.rmtree(out / "snapshots", ignore_errors=True)
@@ -202,7 +204,6 @@ def prepare_folder(args, out: pathlib.Path) -> None:
 
 def interrupted(args) -> str:
     """What Ctrl-C leaves behind (printed by the CLI)."""
-    from rl.policy import load_checkpoint
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
     try:
         _, spec, _ = load_checkpoint(out / "checkpoint.npz")
@@ -213,9 +214,7 @@ def interrupted(args) -> str:
 
 
 def run(args) -> int:
-    import numpy as np
 
-    from rl import train
 
     if args.minutes is not None and not args.minutes > 0:
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")

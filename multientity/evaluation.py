@@ -13,6 +13,11 @@ import time
 
 import numpy as np
 
+import sim
+from rl import load_policy
+from sim.baseline import GreedyBaseline
+from sim.navigation import NavigationEnv
+
 # Episode counts per terrain when the caller does not say (cross_corridor: the
 # paper's test, 4 robots from one corner, goals in the other three corners).
 TERRAIN_DEFAULT_COUNTS = {"cross_corridor": (4, 3), "dead_end": (2, 1)}
@@ -60,13 +65,9 @@ def make_agent(name: str, env_kwargs: dict):
     Returns ``(env, agent, label)`` with the environment built to the
     policy's stored observation layout (or the defaults for the baseline).
     """
-    import sim
-
     if name in ("greedy", "greedy-grid"):
-        from sim.baseline import GreedyBaseline
         env = sim.make("navigation", **env_kwargs)
         return env, GreedyBaseline(env, planner="grid" if name == "greedy-grid" else "straight"), name
-    from rl import load_policy
     policy = load_policy(name)
     extra = policy.spec.get("extra", {})
     if extra.get("task") != "navigation":
@@ -125,9 +126,6 @@ def run_episodes_batched(env_kwargs: dict, agent, episodes: int, seed: int = 0) 
     from its :func:`run_episodes` twin; the reported test numbers use that one.
     Returns the same per-episode dicts (``return`` omitted).
     """
-    import sim
-    from sim.navigation import NavigationEnv
-
     envs = [sim.make("navigation", **dict(env_kwargs, record=False)) for _ in range(int(episodes))]
     for k, env in enumerate(envs):
         env.reset(seed=seed + k)

@@ -26,6 +26,8 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
+from gee import Adam, clip_grad_norm
+
 from . import beta
 
 # ----------------------------------------------------------------------------
@@ -341,7 +343,6 @@ class PPO:
     """
 
     def __init__(self, ac, cfg: PPOConfig | None = None):
-        from gee import Adam
         self.ac = ac
         self.cfg = (cfg or PPOConfig()).validate()
         self.lr = float(self.cfg.learning_rate)
@@ -382,7 +383,6 @@ class PPO:
         entropy, kl, clip_fraction, grad_norm, plus the final learning_rate
         and the rollout's explained_variance.
         """
-        from gee import clip_grad_norm
         cfg = self.cfg
         sums, n = {}, 0
         for mb in storage.minibatches(cfg.num_mini_batches, cfg.num_learning_epochs, rng):
