@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geodesic import CELL, INFLATE, nearest_free_cell
-from .world import world_to_body
+from .frames import world_to_body
+from .geodesic import CELL, INFLATE, GeodesicField, nearest_free_cell
 
 
 class GreedyBaseline:
@@ -39,7 +39,6 @@ class GreedyBaseline:
 
     # ---- geodesic distance fields (grid planner, sim/geodesic.py) --------------------
     def _plan(self):
-        from .geodesic import GeodesicField
         w, env = self.env.world, self.env
         field = GeodesicField(w, env.goals, CELL, INFLATE)
         nx, ny = field.shape

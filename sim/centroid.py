@@ -81,9 +81,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .frames import write_in_body_frames
 from .navigation import _count_range
+from .navigation_obs import others_index
 from .render import draw, save_gif
-from .world import CMD_HIGH, CMD_LOW, World, write_in_body_frames
+from .world import CMD_HIGH, CMD_LOW, World
 
 DEFAULT_SCALES = {"progress": 1.0, "tracking": 2.0, "termination": 10.0, "collision": -5.0,
                   "action": -0.01}
@@ -236,7 +238,7 @@ class CentroidEnv:
         self.world = w.finalize()
         R = len(pos)
         self.n_agents, self.goal = R, goal.copy()
-        self._others = np.array([[j for j in range(R) if j != i] for i in range(R)], dtype=np.intp).reshape(R, R - 1)
+        self._others = others_index(R)
         self.steps, self.ep_return, self.done = 0, 0.0, False
         c = w.robot_pos.mean(0)
         self.centroid = c.copy()

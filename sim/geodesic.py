@@ -18,6 +18,9 @@ World frame throughout; cell ``[i, j]`` has its centre at
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 CELL = 0.5          # planning grid cell (m)
 INFLATE = 0.45      # wall inflation (m): about the robot's half diagonal
@@ -25,7 +28,6 @@ INFLATE = 0.45      # wall inflation (m): about the robot's half diagonal
 
 def free_grid(world, cell=CELL, inflate=INFLATE):
     """Free cells ``(nx, ny)`` bool of ``world`` (finalized), see the module docstring."""
-    from scipy import ndimage
     f = int(round(cell / 0.05))
     nx, ny = world.raster.shape[0] // f, world.raster.shape[1] // f
     occ = world.raster[:nx * f, :ny * f].reshape(nx, f, ny, f).any(axis=(1, 3))
@@ -37,7 +39,6 @@ def free_grid(world, cell=CELL, inflate=INFLATE):
 
 def grid_graph(free, cell=CELL):
     """Sparse (nx*ny, nx*ny) CSR graph of the 8-connected free cells, each edge once."""
-    from scipy.sparse import coo_matrix
     nx, ny = free.shape
     idx = np.arange(nx * ny).reshape(nx, ny)
     rows, cols, wts = [], [], []
@@ -83,8 +84,6 @@ class GeodesicField:
     """
 
     def __init__(self, world, targets, cell=CELL, inflate=INFLATE):
-        from scipy import ndimage
-        from scipy.sparse.csgraph import dijkstra
         self.cell = float(cell)
         self.x0, self.y0 = float(world.bounds[0]), float(world.bounds[1])
         self.free = free_grid(world, cell, inflate)

@@ -33,96 +33,45 @@ Observation (all entity states in the ego body frame: x forward, y left):
   (2), reached flag (1). A reached goal stays an entity (mask True) with its
   flag set, per the paper.
 
-Reward (team reward, same for every robot; ``info["reward_terms"]`` gives each
-term). Faithful terms (paper table, scale in brackets), dense terms times the
-decision period ``dt = 0.1 s``:
+Reward: a team reward, the same for every robot (``info["reward_terms"]`` gives
+each term): the paper's terms, an optional potential-based or offset form
+without their reward for lingering, and clearly labelled added shaping
+(``shaping=True`` by default). The terms, their scales and why the forms
+exist are documented in :mod:`sim.navigation_reward`, which computes them.
 
-- ``termination`` [10]: +1 on success (not multiplied by dt),
-- ``distance`` [5]: sum over unreached goals of ``exp(-d^2)``, ``d`` = distance
-  (m) from the goal to the nearest robot centre,
-- ``motion`` [1]: mean over robots of ``clip(|v|, 0, 1)``,
-- ``neighbor`` [-1]: fraction of robots with another robot centre closer than 1 m,
-- ``collision`` [-2]: fraction of robots that touched a wall or robot in the decision.
-
-The table's reward pays for lingering (``reward_form="paper"``): ``distance``
-pays every decision while a goal is *unreached*, ``motion`` every decision
-while robots move, and both stop when the last goal is touched and the
-episode ends. Circling 0.8-0.9 m from the last goal earns 0.3-0.36 per
-decision, which is worth more discounted return than touching it whenever
-more than about 4 s remain (``tests/test_sim_navigation.py`` computes it), and
-late in long training runs return rose while success fell.
-``reward_form="potential"`` keeps each term's scale and slope but removes the
-incentive:
-
-- ``distance`` [5]: ``gamma * Phi(s') - Phi(s)`` with
-  ``Phi = sum over goals of (1 if reached else exp(-d^2))`` (potential-based
-  shaping, Ng, Harada & Russell 1999, with ``gamma = reward_gamma``, PPO's
-  discount): approaching a goal pays what ``exp(-d^2)`` rises by, touching it
-  pays the rest up to 1, and staying anywhere pays nothing (slightly less
-  than nothing: ``(gamma - 1) Phi``);
-- ``motion`` [1]: ``mean clip(|v|, 0, 1) - 1`` (<= 0): the same slope in the
-  speed, but a cost of being slow instead of a wage for moving.
-
-``reward_form="offset"`` subtracts each per-decision term's maximum instead,
-which keeps the table's terms, their slopes and their persistent pull near
-every unreached goal, and makes them costs:
-
-- ``distance`` [5]: sum over unreached goals of ``exp(-d^2) - 1`` (<= 0; 0 only
-  on the goal): an open goal costs up to 5 per second until it is reached;
-- ``motion`` [1]: ``mean clip(|v|, 0, 1) - 1`` (<= 0), as in the potential form.
-
-In both fixed forms every other term is already a one-off or <= 0, so with
-time-outs treated as terminal, ending an episode by success is worth more than
-any way of lingering, for any time left. It is not the default: trained with it, the
-recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
-validation after 200-400 iterations where the table's form had 62-92 %,
-``reports/navigation/learner.md``), so the table's form stays the default
-until a loophole-free reward learns at least as well.
-
-Added shaping (``shaping=True``, the default; clearly labelled, set
-``shaping=False`` for the paper's reward only), because ``exp(-d^2)`` is zero at
-15-30 m and teaches nothing within this machine's budget:
-
-- ``shaping_progress`` [1 per m]: ``Phi(s') - Phi(s)`` with
-  ``Phi = -sum_{unreached g} min_r d(p_r, g)`` (potential-based, gamma = 1 form);
-  ``d`` is the straight-line distance (``shaping_metric="euclidean"``, the
-  default) or the shortest-path length around the walls
-  (``shaping_metric="geodesic"``, :class:`sim.geodesic.GeodesicField`, 0.5 m
-  grid computed at reset, a cell blocked when a wall lies inside it). The
-  straight-line form rewards driving into a wall that stands between a
-  robot and its goal; the geodesic form rewards heading for the door instead. Both read the map, which the policy does not.
-  ``shaping_target`` says what the progress is towards: ``"goals"`` (the
-  default, the potential above: each open goal's nearest robot), ``"nearest"``
-  (the mean over robots of the progress towards the robot's nearest goal
-  open before the decision) or ``"matching"`` (towards the goal the greedy
-  robot-goal matching of :func:`greedy_matching` gives the robot). With
-  ``"goals"``, a robot that is nearest to several goals in different
-  directions gains nothing by heading for any one of them (the sum of its
-  distances is smallest between them); the per-robot targets have no such
-  stationary point.
-- ``shaping_goal`` [1]: +1 per goal newly reached.
+Layout: this file holds the env, the reset and the batched step
+(:func:`step_batch`; a lone :meth:`NavigationEnv.step` is its one-env case);
+the observation is built in :mod:`sim.navigation_obs` (:func:`observe_batch`;
+a lone env's observation is its one-env case), the reward in
+:mod:`sim.navigation_reward`. Every public name of both is importable from
+here.
 """
 
 from __future__ import annotations
 
-import functools
 from itertools import accumulate
 
 import numpy as np
 
+from .frames import body_to_world
 from .geodesic import GeodesicField, distances
+from .navigation_obs import neighbor_features, observe_batch, others_index, robot_states, state_dim, state_slices
+from .navigation_reward import (DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SHAPING_INFLATE, SHAPING_METRICS,
+                                SHAPING_TARGETS, greedy_matching, ordered_sum, reward_terms, reward_terms_batch)
+from .padding import padded
 from .render import draw, save_gif
 from .terrains import BUILDERS, CURRICULUM
-from .world import ROBOT_SIZE, World, body_to_world, local_map_offsets, write_in_body_frames
-from .world import local_maps, step_worlds
+from .world import ROBOT_SIZE, World, local_map_offsets, step_worlds
+
+__all__ = ["NavigationEnv", "TERRAINS", "MAP_MODES", "goal_touch_distance", "step_batch", "observe_batch",
+           # sim.navigation_obs
+           "robot_states", "state_slices", "state_dim", "neighbor_features", "others_index",
+           # sim.navigation_reward
+           "DEFAULT_SCALES", "FAITHFUL", "REWARD_FORMS", "SHAPING_INFLATE", "SHAPING_METRICS", "SHAPING_TARGETS",
+           "greedy_matching", "ordered_sum", "reward_terms", "reward_terms_batch"]
 
 TERRAINS = tuple(BUILDERS)
 MAP_MODES = {"coarse": 2, "full": 1, "none": 0}
-DEFAULT_SCALES = {"termination": 10.0, "distance": 5.0, "motion": 1.0, "neighbor": -1.0,
-                  "collision": -2.0, "shaping_progress": 1.0, "shaping_goal": 1.0}
-FAITHFUL = ("termination", "distance", "motion", "neighbor", "collision")
-SHAPING_METRICS = ("euclidean", "geodesic")
-SHAPING_INFLATE = 0.0     # m, wall inflation of the geodesic shaping grid (sim/geodesic.py: keeps 1.4 m doors open)
 
 
 def _count_range(name, v, lo, hi):
@@ -148,240 +97,6 @@ def goal_touch_distance(robot_pos, robot_yaw, goals):
     return np.hypot(np.maximum(np.abs(qx) - ROBOT_SIZE[0] / 2, 0.0),
                     np.maximum(np.abs(qy) - ROBOT_SIZE[1] / 2, 0.0))
 
-
-def ordered_sum(x):
-    """Sum over the last axis, left to right: ``(..., n) -> (...)``.
-
-    Padded entries are 0.0, and adding 0.0 leaves a float unchanged, so a
-    row's sum does not depend on how much padding follows it (numpy's
-    pairwise ``sum`` regroups from 8 elements on). The batched and single-env
-    rewards agree bit for bit because both sum with this. (Below 8 elements
-    it equals ``np.sum``, so rewards with at most 7 robots or goals are
-    those of the code before the batched path.)
-    """
-    out = np.zeros(x.shape[:-1])
-    for k in range(x.shape[-1]):
-        out = out + x[..., k]
-    return out
-
-
-def greedy_matching(dist, robot_live, goal_open):
-    """Goal index per robot from the greedy matching of robots to open goals: (E, R) int, -1 none.
-
-    dist (E, R, G) m; repeatedly pair the closest unpaired (robot, open goal);
-    robots left over when goals run out take their nearest open goal (the
-    assignment of the scripted baseline, ``sim/baseline.py``).
-    """
-    E, R, G = dist.shape
-    out = np.full((E, R), -1, dtype=np.intp)
-    D = np.where(robot_live[:, :, None] & goal_open[:, None, :], dist, np.inf)
-    has = np.isfinite(D).reshape(E, -1).any(1)                  # envs with something to match
-    pairs = np.where(has, np.minimum(robot_live.sum(1), goal_open.sum(1)), 0)
-    Dm, envs = D.copy(), np.arange(E)
-    for k in range(int(pairs.max(initial=0))):                  # round k pairs one robot in each env
-        e = envs[k < pairs]
-        rg = np.argmin(Dm[e].reshape(len(e), -1), axis=1)       # first minimum, row-major
-        r, g = rg // G, rg % G
-        out[e, r] = g
-        Dm[e, r, :], Dm[e, :, g] = np.inf, np.inf
-    left = (out < 0) & robot_live & has[:, None]
-    out[left] = np.argmin(D, axis=2)[left]
-    return out
-
-
-SHAPING_TARGETS = ("goals", "nearest", "matching")
-REWARD_FORMS = ("paper", "potential", "offset")
-
-
-def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
-                       collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
-                       robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99):
-    """Team reward terms of one decision for E envs at once, padded: each term (E,).
-
-    robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
-    robot_live (E, R) bool marking real robots; goals (E, G, 2) m with
-    goal_live (E, G); reached_before/reached_now (E, G) bool; collided (E, R)
-    bool; success (E,) bool; robot_goal_dist None (straight-line distances)
-    or ``(before (E, R, G), now (E, R, G))`` robot-to-goal distances (m), e.g.
-    geodesic. Padded robots and goals may hold anything. See
-    :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``
-    and ``gamma``.
-    """
-    if reward_form not in REWARD_FORMS:
-        raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
-    sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
-    n_robots = robot_live.sum(1)                                       # (E,)
-
-    def euclid(p):         # (E, R, G) distance from each robot centre to each goal
-        d = goals[:, None, :, :] - p[:, :, None, :]
-        return np.sqrt((d * d).sum(-1))
-
-    def nearest(D):        # (E, G) distance from each goal to its nearest live robot
-        return np.where(robot_live[:, :, None], D, np.inf).min(1)
-    E1 = euclid(robot_pos)                                             # (E, R, G), used twice below
-    dist = nearest(E1)
-    R = robot_pos.shape[1]
-    d = robot_pos[:, :, None, :] - robot_pos[:, None, :, :]
-    dd = (d * d).sum(-1)                                               # (E, R, R)
-    dd[:, np.arange(R), np.arange(R)] = np.inf
-    dd = np.where(robot_live[:, None, :], dd, np.inf)
-    close = (dd.min(2) < 1.0) & robot_live
-    speed = np.sqrt((robot_vel * robot_vel).sum(-1))
-    open_now = goal_live & ~reached_now
-    motion = ordered_sum(np.where(robot_live, np.minimum(speed, 1.0), 0.0)) / n_robots        # in [0, 1]
-    if reward_form == "paper":
-        distance = dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2), 0.0))
-    elif reward_form == "offset":   # the table's terms minus their maximum: <= 0, same slopes
-        distance = dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2) - 1.0, 0.0))
-        motion = motion - 1.0
-    else:   # "potential": gamma Phi(s') - Phi(s), Phi = sum over goals of (1 if reached else exp(-d^2))
-        if robot_pos_before is None:
-            raise ValueError("robot_pos_before is required when reward_form='potential'")
-        dist0 = nearest(euclid(robot_pos_before))
-        phi0 = ordered_sum(np.where(goal_live, np.where(reached_before, 1.0, np.exp(-dist0 ** 2)), 0.0))
-        phi1 = ordered_sum(np.where(goal_live, np.where(reached_now, 1.0, np.exp(-dist ** 2)), 0.0))
-        distance = gamma * phi1 - phi0
-        motion = motion - 1.0                  # <= 0: slowness costs, moving earns nothing to keep
-    t = {"termination": sc["termination"] * success.astype(np.float64),
-         "distance": sc["distance"] * distance,
-         "motion": sc["motion"] * dt * motion,
-         "neighbor": sc["neighbor"] * dt * (np.count_nonzero(close, axis=1) / n_robots),
-         "collision": sc["collision"] * dt * np.count_nonzero(collided & robot_live, axis=1) / n_robots}
-    if shaping:
-        if robot_pos_before is None:
-            raise ValueError("robot_pos_before is required when shaping=True")
-        if shaping_target not in SHAPING_TARGETS:
-            raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
-        D0, D1 = (euclid(robot_pos_before), E1) if robot_goal_dist is None else robot_goal_dist
-        open_before = goal_live & ~reached_before
-        if shaping_target == "goals":       # Phi = -sum over open goals of the nearest robot's distance
-            phi0 = -ordered_sum(np.where(open_before, nearest(D0), 0.0))
-            phi1 = -ordered_sum(np.where(open_now, nearest(D1), 0.0))
-            progress = phi1 - phi0
-        else:                               # per robot, towards one goal open before the decision
-            if shaping_target == "nearest":
-                target = np.where(open_before[:, None, :], D0, np.inf).argmin(2)          # (E, R)
-            else:
-                target = greedy_matching(D0, robot_live, open_before)
-            target = np.maximum(target, 0)
-            d0 = np.take_along_axis(D0, target[..., None], 2)[..., 0]
-            d1 = np.take_along_axis(D1, target[..., None], 2)[..., 0]
-            progress = ordered_sum(np.where(robot_live, d0 - d1, 0.0)) / n_robots
-        t["shaping_progress"] = sc["shaping_progress"] * progress
-        t["shaping_goal"] = sc["shaping_goal"] * np.count_nonzero(reached_now & ~reached_before & goal_live,
-                                                                  axis=1).astype(np.float64)
-    return t
-
-
-def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
-                 scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
-                 reward_form="paper", gamma=0.99):
-    """Team reward terms of one decision, already multiplied by their scales.
-
-    robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
-    goals (G, 2) m, reached_before/reached_now (G,) bool, collided (R,) bool,
-    success bool, robot_pos_before (R, 2) m (needed for the progress shaping).
-    ``robot_goal_dist``: None for straight-line progress shaping, or a pair
-    ``(before (R, G), now (R, G))`` of robot-to-goal path lengths (m) -- the
-    geodesic field of ``shaping_metric="geodesic"``. ``shaping_target``: what
-    ``shaping_progress`` measures progress towards (module docstring).
-    ``reward_form``: ``"paper"`` (the table's per-decision terms),
-    ``"potential"`` or ``"offset"`` (the same terms without the reward for
-    lingering; module docstring); ``gamma``: the discount the potential form
-    is written for.
-    Returns a dict term -> float; the reward is the sum of its values. (One
-    env of :func:`reward_terms_batch`.)
-    """
-    robot_pos = np.asarray(robot_pos, dtype=np.float64)
-    R, G = len(robot_pos), len(goals)
-    one = lambda x: None if x is None else np.asarray(x)[None]         # noqa: E731  add the env axis
-    t = reward_terms_batch(one(robot_pos), one(robot_vel), np.ones((1, R), bool), one(goals),
-                           np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
-                           np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
-                           None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
-                           shaping_target, reward_form, gamma)
-    return {k: float(v[0]) for k, v in t.items()}
-
-
-def state_dim(history_steps=3):
-    """Length of one robot's shared state vector: 7 + 2 * history_steps."""
-    return 7 + 2 * int(history_steps)
-
-
-def state_slices(history_steps=3):
-    """Field -> slice of a shared state vector (layout of :func:`robot_states`)."""
-    H = int(history_steps)
-    return {"pos": slice(0, 2), "yaw": slice(2, 3), "vel": slice(3, 5),
-            "past_pos": slice(5, 5 + 2 * H), "short_goal": slice(5 + 2 * H, 7 + 2 * H)}
-
-
-def robot_states(pos, yaw, vel, hist, short_goal_w, history_steps, history_stride):
-    """The state vector each robot shares (what a deployed robot publishes to the hub).
-
-    pos (R, 2) m, yaw (R,) rad, vel (R, 2) m/s, short_goal_w (R, 2) m, all world
-    frame; hist (T, R, 2) m the position history of the robots, one row per
-    decision, newest last, T >= H * stride + 1. Returns (R, 7 + 2H) float64:
-    ``[x, y, yaw, vx, vy, past_1 (2), ..., past_H (2), goal_x, goal_y]`` with
-    ``past_k`` the position ``k * history_stride`` decisions ago (see
-    :func:`state_slices`). Values are copied, never recomputed, so a state
-    carries exactly the env's numbers.
-    """
-    H, stride = int(history_steps), int(history_stride)
-    pos = np.asarray(pos, dtype=np.float64)
-    R = len(pos)
-    out = np.empty((R, state_dim(H)))
-    out[:, 0:2], out[:, 2], out[:, 3:5] = pos, yaw, vel
-    if H:
-        past = np.asarray(hist)[-1 - stride * np.arange(1, H + 1)]          # (H, R, 2)
-        out[:, 5:5 + 2 * H] = past.transpose(1, 0, 2).reshape(R, 2 * H)
-    out[:, 5 + 2 * H:7 + 2 * H] = short_goal_w
-    return out
-
-
-def neighbor_features(ego, others, history_steps, comm_radius=None):
-    """Neighbour entities from shared states: the ``neighbors`` rows of the observation.
-
-    ego (A, S) each ego robot's own state, others (A, K, S) the states of the
-    K robots ego ``a`` sees (S = 7 + 2H, layout :func:`robot_states`, world
-    frame). Returns ``features (A, K, 8 + 2H)`` in each ego's body frame --
-    relative position (2, m), relative heading (cos, sin) (2), relative
-    velocity ``R_a^T (v_j - v_a)`` (2, m/s), the neighbour's past positions
-    relative to the ego's *current* pose (2H, m), the neighbour's short goal
-    relative to the ego (2, m) -- and ``mask (A, K)`` bool: with
-    ``comm_radius`` (m) set, neighbours farther away are False and their rows
-    zero. Element-wise arithmetic only, so a row does not depend on the other
-    rows (one robot computing its own row gets the env's numbers bit for bit).
-    """
-    H = int(history_steps)
-    ego, others = np.asarray(ego, dtype=np.float64), np.asarray(others, dtype=np.float64)
-    A, K = others.shape[0], others.shape[1]
-    S = state_dim(H)
-    if ego.shape != (A, S) or others.shape != (A, K, S):
-        raise ValueError(f"neighbor_features: ego must be (A, {S}) and others (A, K, {S}) for "
-                         f"history_steps={H}, got {ego.shape} and {others.shape}")
-    p, yaw, v = ego[:, 0:2], ego[:, 2], ego[:, 3:5]
-    c, s = np.cos(yaw), np.sin(yaw)
-
-    def to_body(out, vec):
-        write_in_body_frames(out, vec, c, s)
-
-    nb = np.empty((A, K, 8 + 2 * H))
-    mask = np.ones((A, K), dtype=bool)
-    if K == 0:
-        return nb, mask
-    rel = others[..., 0:2] - p[:, None, :]
-    to_body(nb[..., 0:2], rel)
-    dyaw = others[..., 2] - yaw[:, None]
-    nb[..., 2], nb[..., 3] = np.cos(dyaw), np.sin(dyaw)
-    to_body(nb[..., 4:6], others[..., 3:5] - v[:, None, :])
-    if H:        # positions k * stride decisions ago, relative to the ego's current pose
-        rel_h = others[..., 5:5 + 2 * H].reshape(A, K, H, 2) - p[:, None, None, :]   # (A, K, H, 2)
-        to_body(nb[..., 6:6 + 2 * H].reshape(A, K, H, 2), rel_h)
-    to_body(nb[..., 6 + 2 * H:8 + 2 * H], others[..., 5 + 2 * H:7 + 2 * H] - p[:, None, :])
-    if comm_radius is not None:
-        mask = np.hypot(rel[..., 0], rel[..., 1]) <= comm_radius
-        nb[~mask] = 0.0
-    return nb, mask
 
 
 class NavigationEnv:
@@ -497,7 +212,6 @@ class NavigationEnv:
         self.current_terrain, self.goals = terrain, spec["goals"].astype(np.float64)
         self.episode_level = self.level if self.terrain == "curriculum" else float("nan")
         self.n_agents, self.n_goals = R, G
-        self._others = others_index(R)
         self.reached = np.zeros(G, dtype=bool)
         self.short_goal_w = w.robot_pos.copy()                       # (R, 2) world
         self.hist = np.repeat(w.robot_pos[None], self.H * self.stride + 1, axis=0)  # (T, R, 2), newest last
@@ -587,30 +301,10 @@ class NavigationEnv:
                             self.H, self.stride)
 
     def _obs(self):
-        w, A, G = self.world, self.n_agents, self.n_goals
-        p, yaw, v = w.robot_pos, w.robot_yaw, w.robot_vel
-        c, s = np.cos(yaw), np.sin(yaw)
-
-        def to_body(out, vec):
-            write_in_body_frames(out, vec, c, s)
-
-        local = np.empty((A, self.local_dim))
-        to_body(local[:, 0:2], v)
-        local[:, 2] = w.robot_omega
-        to_body(local[:, 3:5], self.short_goal_w - p)
-        local[:, 5] = 1.0 - self.steps / self.max_steps
-        if self.n_map:
-            local[:, 6:] = w.local_map(self.map_stride).reshape(A, -1)
-        states = self.robot_states()                                 # (A, 7 + 2H) world frame
-        nb, nb_mask = neighbor_features(states, states[self._others], self.H, self.comm_radius)
-        gl = np.empty((A, G, 6))
-        to_body(gl[..., 0:2], self.goals[None, :, :] - p[:, None, :])
-        dist = np.hypot(gl[..., 0], gl[..., 1])
-        gl[..., 2] = dist
-        gl[..., 3:5] = gl[..., 0:2] / np.maximum(dist, 1e-9)[..., None]
-        gl[..., 5] = self.reached[None, :]
-        return {"local": local, "neighbors": nb, "neighbors_mask": nb_mask,
-                "goals": gl, "goals_mask": np.ones((A, G), dtype=bool)}
+        """The observation now (module docstring): :func:`observe_batch` of this env alone, minus ``agent_mask``."""
+        obs = observe_batch([self], self.n_agents, self.n_agents - 1, self.n_goals)
+        del obs["agent_mask"]
+        return obs
 
     # ---- rendering ---------------------------------------------------------------
     def render(self, path=None, show_map=None):
@@ -633,94 +327,6 @@ class NavigationEnv:
         ax.set_title(f"{self.current_terrain}: t = {self.steps * self.dt:.1f} s, "
                      f"{int(self.reached.sum())}/{self.n_goals} goals")
         return fig
-
-
-@functools.lru_cache(maxsize=None)
-def others_index(n):
-    """(n, n - 1) int: row i lists the robots other than i, in index order (the neighbour order)."""
-    out = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
-    out.flags.writeable = False                    # shared between calls
-    return out
-
-
-def observe_batch(envs, slots, n_neighbors, n_goals):
-    """The observations of several envs at once, in the slot layout of :class:`sim.vec.VecEnv`.
-
-    ``envs`` NavigationEnvs with the same observation layout, each with at
-    most ``slots`` robots; env ``e`` owns rows ``e * slots ...``. Entity axes
-    are padded to ``n_neighbors`` (>= max robots - 1) and ``n_goals`` (>= max
-    goals). Returns the batch dict (``local (E*slots, L)``, ``agent_mask``,
-    ``neighbors (E*slots, n_neighbors, 8 + 2H)`` + mask, ``goals (E*slots,
-    n_goals, 6)`` + mask), zeros in every padded row and entity.
-
-    Bit for bit the rows of :meth:`NavigationEnv._obs`: every quantity is the
-    same element-wise arithmetic on the same numbers, only laid out over all
-    envs' robots at once (the test ``test_observe_batch_matches_per_env_obs``).
-    """
-    E, M = len(envs), int(slots)
-    e0 = envs[0]
-    H, stride, L = e0.H, e0.stride, e0.local_dim
-    T = H * stride + 1
-    worlds = [env.world for env in envs]
-    live = np.arange(M) < np.array([env.n_agents for env in envs])[:, None]             # (E, M)
-    goal_live = np.arange(n_goals) < np.array([env.n_goals for env in envs])[:, None]   # (E, n_goals)
-    pos, yaw, vel, omega = (_padded(live, [getattr(w, k) for w in worlds])
-                            for k in ("robot_pos", "robot_yaw", "robot_vel", "robot_omega"))
-    short = _padded(live, [env.short_goal_w for env in envs])
-    hist = _padded(live, [env.hist[-T:].transpose(1, 0, 2) for env in envs]).transpose(2, 0, 1, 3)  # (T, E, M, 2)
-    frac = _padded(live, [np.full(env.n_agents, 1.0 - env.steps / env.max_steps) for env in envs])
-    goals, reached = _padded(goal_live, [env.goals for env in envs]), _padded(goal_live, [env.reached for env in envs])
-    local = np.zeros((E, M, L))
-    if e0.n_map:
-        local[live, 6:] = local_maps(worlds, e0.map_stride).reshape(-1, e0.n_map)
-    N = E * M
-    c, s = np.cos(yaw).reshape(N), np.sin(yaw).reshape(N)
-    local = local.reshape(N, L)
-    write_in_body_frames(local[:, 0:2], vel.reshape(N, 2), c, s)
-    local[:, 2] = omega.reshape(N)
-    write_in_body_frames(local[:, 3:5], (short - pos).reshape(N, 2), c, s)
-    local[:, 5] = frac.reshape(N)
-    states = robot_states(pos.reshape(N, 2), yaw.reshape(N), vel.reshape(N, 2), hist.reshape(T, N, 2),
-                          short.reshape(N, 2), H, stride).reshape(E, M, -1)
-    others = others_index(M)
-    S = states.shape[2]
-    nb, nb_mask = neighbor_features(states.reshape(N, S), states[:, others].reshape(N, M - 1, S), H,
-                                    e0.comm_radius)
-    # neighbour k of a live ego is live iff k < (robots of its env) - 1: others are in index order
-    real = (np.arange(M - 1)[None, None, :] < (live.sum(1) - 1)[:, None, None]) & live[:, :, None]
-    nb_mask &= real.reshape(N, M - 1)
-    nb[~nb_mask] = 0.0
-    K = int(n_neighbors)
-    if K > M - 1:
-        nb = np.concatenate([nb, np.zeros((N, K - (M - 1), nb.shape[2]))], 1)
-        nb_mask = np.concatenate([nb_mask, np.zeros((N, K - (M - 1)), dtype=bool)], 1)
-    nb, nb_mask = nb[:, :K], nb_mask[:, :K]
-    gl = np.empty((E, M, n_goals, 6))
-    gl_flat = gl.reshape(N, n_goals, 6)
-    write_in_body_frames(gl_flat[..., 0:2], (goals[:, None, :, :] - pos[:, :, None, :]).reshape(N, n_goals, 2), c, s)
-    dist = np.hypot(gl[..., 0], gl[..., 1])
-    gl[..., 2] = dist
-    gl[..., 3:5] = gl[..., 0:2] / np.maximum(dist, 1e-9)[..., None]
-    gl[..., 5] = reached[:, None, :]
-    gl_mask = (live[:, :, None] & goal_live[:, None, :]).reshape(N, n_goals)
-    gl_flat[~gl_mask] = 0.0
-    local[~live.reshape(N)] = 0.0
-    return {"local": local, "agent_mask": live.reshape(N), "neighbors": nb, "neighbors_mask": nb_mask,
-            "goals": gl_flat, "goals_mask": gl_mask}
-
-
-def _padded(mask, rows):
-    """Per-env arrays ``rows[e] (n_e, ...)`` zero-padded into one ``(E, K, ...)`` array.
-
-    ``mask (E, K)`` bool (or ``(E, K, K2)`` for rows raveled from ``(n_e, n2_e)``)
-    is True at the entries env ``e`` fills, in C order.
-    """
-    cat = np.concatenate(rows)
-    if len(cat) == mask.size:                   # no padding: the stacked rows are the array
-        return cat.reshape(mask.shape + cat.shape[1:])
-    out = np.zeros(mask.shape + cat.shape[1:], dtype=cat.dtype)
-    out[mask] = cat
-    return out
 
 
 def _begin_steps(envs, actions):
@@ -775,20 +381,20 @@ def step_batch(envs, actions):
     live = np.arange(R) < np.array([env.n_agents for env in envs])[:, None]             # (E, R) real robots
     goal_live = np.arange(G) < np.array([env.n_goals for env in envs])[:, None]         # (E, G) real goals
     worlds = [env.world for env in envs]
-    pos0 = _padded(live, [w.robot_pos for w in worlds])                                 # before the decision
-    goals, reached0 = _padded(goal_live, [env.goals for env in envs]), _padded(goal_live, [env.reached for env in envs])
-    collided = _padded(live, _begin_steps(envs, actions))
-    pos, vel, yaw = (_padded(live, [getattr(w, k) for w in worlds]) for k in ("robot_pos", "robot_vel", "robot_yaw"))
+    pos0 = padded(live, [w.robot_pos for w in worlds])                                 # before the decision
+    goals, reached0 = padded(goal_live, [env.goals for env in envs]), padded(goal_live, [env.reached for env in envs])
+    collided = padded(live, _begin_steps(envs, actions))
+    pos, vel, yaw = (padded(live, [getattr(w, k) for w in worlds]) for k in ("robot_pos", "robot_vel", "robot_yaw"))
     touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
     reached = (reached0 | touched.any(1)) & goal_live
     success = (reached | ~goal_live).all(1)
     robot_goal_dist = None
     if e0._field is not None:                 # robot-to-goal path lengths, before / now
         pairs = live[:, :, None] & goal_live[:, None, :]
-        before = _padded(pairs, [env._path_d.ravel() for env in envs])
+        before = padded(pairs, [env._path_d.ravel() for env in envs])
         for env, d in zip(envs, distances([env._field for env in envs], [w.robot_pos for w in worlds])):
             env._path_d = d
-        now = _padded(pairs, [env._path_d.ravel() for env in envs])
+        now = padded(pairs, [env._path_d.ravel() for env in envs])
         robot_goal_dist = (before, now)
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
                                e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target,

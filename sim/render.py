@@ -6,9 +6,13 @@ when drawing, so the simulation never needs it.
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import numpy as np
 
-from .world import ROBOT_SIZE, body_to_world, local_map_offsets
+from .frames import body_to_world
+from .world import ROBOT_SIZE, local_map_offsets
 
 
 def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1):
@@ -54,7 +58,6 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
     At most ``max_frames`` frames are drawn (evenly subsampled, played in real
     time). Written atomically (temp file + os.replace). Returns the path.
     """
-    import os
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
     if extent is None:
@@ -74,7 +77,6 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
         ax.set_ylim(extent[1], extent[3])
         ax.set_title(f"{title + '  ' if title else ''}t = {k / fps:.1f} s")
     anim = FuncAnimation(fig, frame, frames=ks)
-    import tempfile
     fd, tmp = tempfile.mkstemp(prefix=os.path.basename(str(path)) + ".", suffix=".tmp.gif",
                                dir=os.path.dirname(os.path.abspath(str(path))))
     os.close(fd)

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .padding import pad_entities, padded
+
 
 class VecEnv:
     """Batch of single-task envs built by ``make_env(seed=SeedSequence, **options)``."""
@@ -34,7 +36,7 @@ class VecEnv:
         self.fixed_entity_pad = bool(fixed_entity_pad)
         self._max_entities = {c: (self.max_agents - 1 if c == "neighbors" else getattr(e0, "max_goals", 0))
                               for c in self.entity_dims}
-        self._obs = None
+        self._obs = None                  # the batch observation last returned (None before reset)
         # Tasks that can step and observe all their envs at once (NavigationEnv.step_batch,
         # .observe_batch) are stepped in one pass, without per-env observations.
         self._observe_batch = getattr(type(e0), "observe_batch", None)
@@ -62,8 +64,13 @@ class VecEnv:
 
     def reset(self):
         """Reset every env -> batched obs dict (N slots)."""
-        self._obs = [env.reset() for env in self.envs]
-        return self._batch(self._obs)
+        obs_list = [env.reset() for env in self.envs]
+        self._obs = self._batch(obs_list, self._pad_counts([self._counts(o) for o in obs_list]))
+        return self._obs
+
+    def _counts(self, o):
+        """Entities per category of one env's own obs ``o``."""
+        return {c: o[c].shape[1] for c in self.entity_dims}
 
     def _pad_counts(self, counts):
         """Padded entity count per category: the max of ``counts`` (dicts), at least the fixed pad."""
@@ -72,40 +79,17 @@ class VecEnv:
             K = {c: max(K[c], self._max_entities[c]) for c in K}
         return K
 
-    def _batch(self, obs_list, like=None):
-        N = self.n_slots
-        K = self._pad_counts([{c: o[c].shape[1] for c in self.entity_dims} for o in obs_list + (like or [])])
-        out = {"local": np.zeros((N, self.local_dim)), "agent_mask": np.zeros(N, dtype=bool)}
+    def _batch(self, obs_list, K):
+        """The envs' own obs (one dict per env) in the slot layout, entity axes padded to ``K[c]``."""
+        N, M = self.n_slots, self.max_agents
+        live = np.arange(M) < np.array([len(o["local"]) for o in obs_list])[:, None]             # (E, M)
+        out = {"local": padded(live, [o["local"] for o in obs_list]).reshape(N, self.local_dim),
+               "agent_mask": live.reshape(N)}
         for c, d in self.entity_dims.items():
-            out[c] = np.zeros((N, K[c], d))
-            out[c + "_mask"] = np.zeros((N, K[c]), dtype=bool)
-        for e, o in enumerate(obs_list):
-            self._write_rows(out, e, o)
-        return out
-
-    def _write_rows(self, out, e, o):
-        """Put env ``e``'s own obs ``o`` into its slots of the batch ``out`` (zeros elsewhere in them)."""
-        M, A = self.max_agents, o["local"].shape[0]
-        sl, own = slice(e * M, e * M + A), slice(e * M, (e + 1) * M)
-        out["local"][own] = 0.0
-        out["local"][sl] = o["local"]
-        out["agent_mask"][own] = False
-        out["agent_mask"][sl] = True
-        for c in self.entity_dims:
-            k = o[c].shape[1]
-            out[c][own], out[c + "_mask"][own] = 0.0, False
-            out[c][sl, :k] = o[c]
-            out[c + "_mask"][sl, :k] = o[c + "_mask"]
-
-    @staticmethod
-    def _pad_entities(batch, K):
-        """``batch`` with each category's entity axis zero-padded to ``K[c]``."""
-        out = dict(batch)
-        for c, k in K.items():
-            extra = k - batch[c].shape[1]
-            if extra > 0:
-                out[c] = np.concatenate([batch[c], np.zeros((len(batch[c]), extra) + batch[c].shape[2:])], 1)
-                out[c + "_mask"] = np.concatenate([batch[c + "_mask"], np.zeros((len(batch[c]), extra), bool)], 1)
+            n = np.array([o[c].shape[1] for o in obs_list])
+            fill = live[:, :, None] & (np.arange(K[c]) < n[:, None, None])                       # (E, M, K)
+            out[c] = padded(fill, [o[c].reshape(-1, d) for o in obs_list]).reshape(N, K[c], d)
+            out[c + "_mask"] = padded(fill, [o[c + "_mask"].ravel() for o in obs_list]).reshape(N, K[c])
         return out
 
     def step(self, actions):
@@ -130,7 +114,7 @@ class VecEnv:
             return self._step_batched(per_env)
         N = self.n_slots
         rew, term, trunc = np.zeros(N), np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
-        episodes, final = [], []
+        episodes, final, now = [], [], []
         for e, (env, ae) in enumerate(zip(self.envs, per_env)):
             o, r, te, tr, info = env.step(ae)
             sl = slice(e * M, e * M + env.n_agents)
@@ -139,18 +123,20 @@ class VecEnv:
             if te[0] or tr[0]:
                 episodes.append(dict(env=e, **env.episode_metrics()))
                 o = env.reset()
-            self._obs[e] = o
-        obs = self._batch(self._obs, like=final)
+            now.append(o)
+        K = self._pad_counts([self._counts(o) for o in now + final])
+        self._obs = obs = self._batch(now, K)
         # final_obs differs from obs only in the rows of envs that ended; when
         # none did, obs itself is the last observation of every episode.
-        info = {"episodes": episodes, "final_obs": self._batch(final, like=self._obs) if episodes else obs}
+        info = {"episodes": episodes, "final_obs": self._batch(final, K) if episodes else obs}
         return obs, rew, term, trunc, info
 
     def _step_batched(self, per_env):
-        """:meth:`step` for tasks with ``observe_batch``: the same outputs, bit for bit.
+        """:meth:`step` for tasks with ``step_batch`` and ``observe_batch``: the same outputs, bit for bit.
 
-        (``self._obs``, the per-env observations the other path pads with, is
-        left as it was: here it only marks that :meth:`reset` was called.)
+        An env's rows of ``observe_batch`` do not depend on the other envs or
+        on the padding, so the observation after auto-resets is one more
+        ``observe_batch`` of all envs.
         """
         M, N = self.max_agents, self.n_slots
         rew, term, trunc = np.zeros(N), np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
@@ -164,14 +150,15 @@ class VecEnv:
         K = self._pad_counts([env.entity_counts() for env in self.envs])
         final = self._observe_batch(self.envs, M, K)          # every env's last observation
         if not ended:
+            self._obs = final
             return final, rew, term, trunc, {"episodes": [], "final_obs": final}
-        episodes, fresh = [], {}
+        episodes = []
         for e in ended:
             episodes.append(dict(env=e, **self.envs[e].episode_metrics()))
-            fresh[e] = self.envs[e].reset()
+            self.envs[e].reset()
         K = self._pad_counts([K] + [env.entity_counts() for env in self.envs])
-        final = self._pad_entities(final, K)
-        obs = {k: v.copy() for k, v in final.items()}
-        for e, o in fresh.items():
-            self._write_rows(obs, e, o)
+        final = dict(final)                                     # padded to the entity counts of obs
+        for c, k in K.items():
+            final[c], final[c + "_mask"] = pad_entities(final[c], k), pad_entities(final[c + "_mask"], k)
+        self._obs = obs = self._observe_batch(self.envs, M, K)
         return obs, rew, term, trunc, {"episodes": episodes, "final_obs": final}

@@ -5,7 +5,8 @@ Read this file top to bottom; it is the whole physics layer the tasks use.
 Frames and units. World frame: x east, y north, metres, radians, seconds.
 Body frame of a robot: x forward, y left, origin at the robot's centre.
 A world vector ``v_w`` is seen in the body frame of a robot with yaw ``th`` as
-``v_b = R(th)^T v_w`` with ``R(th) = [[cos, -sin], [sin, cos]]``.
+``v_b = R(th)^T v_w`` with ``R(th) = [[cos, -sin], [sin, cos]]`` (:mod:`sim.frames`,
+re-exported here: :func:`world_to_body`, :func:`body_to_world`, :func:`write_in_body_frames`).
 
 The robot (docs/translation.md, "The robot"). A legged robot abstracted kinematically: a 0.8 m x
 0.5 m box of 50 kg. Its command is a body-frame velocity ``(vx, vy, yaw_rate)``
@@ -40,6 +41,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
+from .frames import body_to_world, world_to_body, write_in_body_frames  # noqa: F401  (sim.world.* for the tasks)
 from .pymunk_calls import space_calls
 
 DT = 0.02                                   # physics step (s), 50 Hz
@@ -55,43 +57,6 @@ MAP_NX, MAP_NY = 29, 19                     # 29 * 0.15 = 4.35 m, 19 * 0.15 = 2.
 RASTER_RES = 0.05                           # wall raster cell (m)
 
 WALL, ROBOT, BOX, BALL = 1, 2, 3, 4         # collision types
-
-
-def rot(yaw):
-    """Rotation matrices ``R(yaw)``: yaw (...,) rad -> (..., 2, 2)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-
-
-def world_to_body(vec_w, yaw):
-    """Express world-frame vectors in a body frame: vec_w (..., 2), yaw (...) -> (..., 2).
-
-    ``v_b = R(yaw)^T v_w``, i.e. ``x_b = c x + s y``, ``y_b = -s x + c y``.
-    """
-    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
-    x, y = vec_w[..., 0:1], vec_w[..., 1:2]
-    return np.concatenate([c * x + s * y, -s * x + c * y], -1)
-
-
-def write_in_body_frames(out, vec, c, s):
-    """Write world vectors ``vec (A, ..., 2)`` into ``out (A, ..., 2)``, each row in
-    its own robot's body frame; ``c, s (A,)`` are that robot's cos/sin of yaw.
-
-    The same ``R(yaw)^T`` as :func:`world_to_body`, in place and broadcast over
-    the middle axes (e.g. every neighbour of every ego at once).
-    """
-    sh = (len(c),) + (1,) * (vec.ndim - 2)
-    cc, ss = c.reshape(sh), s.reshape(sh)
-    x, y = vec[..., 0], vec[..., 1]
-    out[..., 0] = cc * x + ss * y
-    out[..., 1] = cc * y - ss * x
-
-
-def body_to_world(vec_b, yaw):
-    """Inverse of :func:`world_to_body`: ``v_w = R(yaw) v_b``; (..., 2) -> (..., 2)."""
-    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
-    x, y = vec_b[..., 0:1], vec_b[..., 1:2]
-    return np.concatenate([c * x - s * y, s * x + c * y], -1)
 
 
 def clip_command(cmd):

@@ -1,7 +1,8 @@
 """Reference implementations the batched simulation code must match bit for bit.
 
 The per-world / per-env code that :func:`sim.world.step_worlds`,
-:func:`sim.geodesic.distances` and :func:`sim.navigation.greedy_matching`
+:func:`sim.geodesic.distances`, :func:`sim.navigation.greedy_matching` and
+:func:`sim.navigation.observe_batch` (for a lone env's observation too)
 replaced, kept verbatim (only turned into functions) as their executable
 specification. Used by ``tests/test_sim_world.py``, ``tests/test_sim_navigation.py``
 and, for the old-versus-new timing, ``benchmarks/bench_sim.py``.
@@ -12,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pymunk.batch as pb
 
+from sim.navigation import neighbor_features, others_index
 from sim.pymunk_calls import ARBITER, STATE, VELOCITY
-from sim.world import CMD_HIGH, CMD_LOW
+from sim.world import CMD_HIGH, CMD_LOW, write_in_body_frames
 
 try:                                            # what the old World.step called (its speed, for the benchmark)
     from pymunk._chipmunk import lib as _cp
@@ -134,3 +136,31 @@ def reference_greedy_matching(dist, robot_live, goal_open):
         for r in np.flatnonzero((out[e] < 0) & robot_live[e]):
             out[e, r] = int(np.argmin(D[r]))
     return out
+
+
+def reference_observation(env):
+    """``NavigationEnv._obs`` as it was: one env's own observation dict, its own world's local map."""
+    w, A, G = env.world, env.n_agents, env.n_goals
+    p, yaw, v = w.robot_pos, w.robot_yaw, w.robot_vel
+    c, s = np.cos(yaw), np.sin(yaw)
+
+    def to_body(out, vec):
+        write_in_body_frames(out, vec, c, s)
+
+    local = np.empty((A, env.local_dim))
+    to_body(local[:, 0:2], v)
+    local[:, 2] = w.robot_omega
+    to_body(local[:, 3:5], env.short_goal_w - p)
+    local[:, 5] = 1.0 - env.steps / env.max_steps
+    if env.n_map:
+        local[:, 6:] = w.local_map(env.map_stride).reshape(A, -1)
+    states = env.robot_states()                                 # (A, 7 + 2H) world frame
+    nb, nb_mask = neighbor_features(states, states[others_index(A)], env.H, env.comm_radius)
+    gl = np.empty((A, G, 6))
+    to_body(gl[..., 0:2], env.goals[None, :, :] - p[:, None, :])
+    dist = np.hypot(gl[..., 0], gl[..., 1])
+    gl[..., 2] = dist
+    gl[..., 3:5] = gl[..., 0:2] / np.maximum(dist, 1e-9)[..., None]
+    gl[..., 5] = env.reached[None, :]
+    return {"local": local, "neighbors": nb, "neighbors_mask": nb_mask,
+            "goals": gl, "goals_mask": np.ones((A, G), dtype=bool)}

@@ -1,13 +1,22 @@
 """sim navigation task, sim.make / sim.make_vec protocol, curriculum and the scripted baseline."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
+from sim_reference import reference_distance, reference_greedy_matching, reference_observation, reference_step
 
 import sim
+import sim.navigation as nav_module
+import sim.navigation_reward as nav_reward
+from rl import PPOConfig, train
 from sim.baseline import GreedyBaseline, run_episode
-from sim.navigation import DEFAULT_SCALES, goal_touch_distance, reward_terms
+from sim.geodesic import GeodesicField, distances
+from sim.navigation import (DEFAULT_SCALES, SHAPING_INFLATE, NavigationEnv, goal_touch_distance, greedy_matching,
+                            observe_batch, reward_terms, step_batch)
+from sim.terrains import CURRICULUM
+from sim.world import World, world_to_body
 
 
 def nav(**kw):
@@ -95,7 +104,6 @@ def test_neighbour_velocity_history_and_short_goal():
     w = env.world
     n = obs["neighbors"][0, 0]
     assert env.entity_dims["neighbors"] == 8 + 2 * 2 == len(n)
-    from sim.world import world_to_body
     assert np.allclose(n[4:6], world_to_body(w.robot_vel[1] - w.robot_vel[0], w.robot_yaw[0]))
     assert n[4] > 0.5                                                   # moving away along +x
     assert np.allclose(n[6:8], world_to_body(p1_after1 - w.robot_pos[0], w.robot_yaw[0]))
@@ -130,7 +138,6 @@ def test_goal_reached_when_any_robot_touches_it_and_success_when_all_are():
     env2.reset_to([[0, 0]], [0], [[0.95, 0.0]])
     assert not env2.reached[0]                                           # 0.05 m short of touching
     # robot 1 drives north to goal 1 -> success, terminated, termination reward
-    from sim.world import world_to_body
     for k in range(60):
         a = np.zeros((2, 2))
         a[1] = world_to_body(env.goals[1] - env.world.robot_pos[1], env.world.robot_yaw[1])
@@ -289,7 +296,6 @@ def test_progress_shaping_targets_on_a_constructed_situation():
 
 
 def test_greedy_matching_pairs_closest_first_and_leftover_robots_take_their_nearest():
-    from sim.navigation import greedy_matching
     dist = np.array([[[1.0, 2.0], [1.5, 9.0], [0.5, 0.7]]])                # 3 robots, 2 goals
     live, open_ = np.ones((1, 3), bool), np.ones((1, 2), bool)
     # closest pair robot 2-goal 0 (0.5), then robot 0-goal 1 (2.0); robot 1 left over -> its nearest, goal 0
@@ -302,8 +308,6 @@ def test_greedy_matching_pairs_closest_first_and_leftover_robots_take_their_near
 
 def test_greedy_matching_equals_the_per_env_loop_it_replaced():
     """Random distances with ties, padded robots and goals, closed goals, empty envs: same indices."""
-    from sim.navigation import greedy_matching
-    from sim_reference import reference_greedy_matching
     rng = np.random.default_rng(4)
     for _ in range(30):
         E, R, G = rng.integers(1, 7), rng.integers(1, 6), rng.integers(1, 6)
@@ -316,9 +320,6 @@ def test_greedy_matching_equals_the_per_env_loop_it_replaced():
 def test_geodesic_distances_of_several_fields_equal_each_fields_own():
     """sim.geodesic.distances over fields of different shapes and target counts (one with a
     walled-in target) gives each field's per-field result (tests/sim_reference.py) bit for bit."""
-    from sim.geodesic import GeodesicField, distances
-    from sim.world import World
-    from sim_reference import reference_distance
     walled = World(bounds=(-10, -10, 10, 10))
     for rect in [(-1.3, -1.3, 1.3, -1.0), (-1.3, 1.0, 1.3, 1.3), (-1.3, -1.3, -1.0, 1.3), (1.0, -1.3, 1.3, 1.3)]:
         walled.add_wall(*rect)
@@ -338,9 +339,6 @@ def test_vec_batched_navigation_equals_the_per_env_reference_code(monkeypatch):
     """A VecEnv (geodesic matching shaping, curriculum, auto-resets) gives the same outputs bit
     for bit as one whose world stepping, geodesic distances and greedy matching are the per-world /
     per-field / per-env code they replaced (tests/sim_reference.py)."""
-    import sim
-    import sim.navigation as nav_module
-    from sim_reference import reference_distance, reference_greedy_matching, reference_step
 
     def run():
         v = sim.make_vec("navigation", n_envs=3, seed=8, n_robots=(1, 4), n_goals=(1, 4), terrain="curriculum",
@@ -361,7 +359,7 @@ def test_vec_batched_navigation_equals_the_per_env_reference_code(monkeypatch):
     monkeypatch.setattr(nav_module, "step_worlds", lambda worlds, n: [reference_step(w, n) for w in worlds])
     monkeypatch.setattr(nav_module, "distances", lambda fields, pts: [reference_distance(f, p)
                                                                       for f, p in zip(fields, pts)])
-    monkeypatch.setattr(nav_module, "greedy_matching", reference_greedy_matching)
+    monkeypatch.setattr(nav_reward, "greedy_matching", reference_greedy_matching)
     slow = run()
     assert sum(len(o[-1]) for o in fast[1:]) >= 3                           # resets were exercised
     for k, (a, b) in enumerate(zip(fast, slow)):
@@ -503,9 +501,6 @@ def test_baseline_solves_an_open_episode_and_grid_planner_escapes_the_dead_end()
 
 
 def test_resume_continues_the_episode_stream_and_curriculum(tmp_path):
-    import warnings
-
-    from rl import PPOConfig, train
     net = dict(encoder_hidden=(8,), encoder_out=4, policy_hidden=(8,), value_hidden=(8,))
     cfg = PPOConfig(num_steps_per_env=4, num_learning_epochs=1, num_mini_batches=1)
     opts = dict(n_robots=1, n_goals=1, terrain="curriculum", local_map="none", record=False)
@@ -528,10 +523,46 @@ def test_resume_continues_the_episode_stream_and_curriculum(tmp_path):
         sim.make_vec("navigation", n_envs=3, seed=3, **opts).restore_progress(saved)
 
 
+def _assert_same(got, want):
+    assert got.keys() == want.keys()
+    for k in got:
+        assert got[k].dtype == want[k].dtype and got[k].shape == want[k].shape, k
+        assert got[k].tobytes() == np.ascontiguousarray(want[k]).tobytes(), k
+
+
+@pytest.mark.parametrize("opts", [dict(), dict(comm_radius=3.0), dict(local_map="full", history_steps=0),
+                                  dict(local_map="none", n_robots=1), dict(n_robots=(2, 7), n_goals=(1, 9))])
+def test_a_lone_env_observation_equals_the_per_env_reference(opts):
+    """env.reset / env.step observe through observe_batch (one env); the result is the per-env
+    observation code it replaced (tests/sim_reference.py) bit for bit, dtypes and shapes included."""
+    opts = dict(dict(n_robots=(1, 4), n_goals=(1, 4), terrain="curriculum", time_limit_s=3.0, record=False), **opts)
+    env, rng = nav(seed=3, **opts), np.random.default_rng(4)
+    obs, n_resets = env.reset(), 0
+    for _ in range(120):
+        _assert_same(obs, reference_observation(env))
+        obs, _, te, tr, _ = env.step(rng.uniform(-2.5, 2.5, size=(env.n_agents, 2)))
+        if te[0] or tr[0]:
+            _assert_same(obs, reference_observation(env))
+            obs, n_resets = env.reset(), n_resets + 1
+    assert n_resets >= 2
+
+
+def test_a_lone_env_observation_by_hand():
+    """Two robots facing +y, one goal: the rows worked out by hand (body frame: x forward, y left)."""
+    env = nav(local_map="none", history_steps=1, history_stride=1)
+    obs = env.reset_to([[0.0, 0.0], [0.0, 2.0]], [math.pi / 2, math.pi / 2], [[3.0, 0.0]])
+    assert set(obs) == {"local", "neighbors", "neighbors_mask", "goals", "goals_mask"}
+    np.testing.assert_allclose(obs["local"], [[0, 0, 0, 0, 0, 1.0]] * 2, atol=1e-12)
+    np.testing.assert_allclose(obs["neighbors"][0, 0], [2, 0, 1, 0, 0, 0, 2, 0, 2, 0], atol=1e-12)
+    np.testing.assert_allclose(obs["neighbors"][1, 0], [-2, 0, 1, 0, 0, 0, -2, 0, -2, 0], atol=1e-12)
+    np.testing.assert_allclose(obs["goals"][0, 0], [0, -3, 3, 0, -1, 0], atol=1e-12)       # right of robot 0
+    np.testing.assert_allclose(obs["goals"][1, 0, :3], [-2, -3, math.hypot(2, 3)], atol=1e-12)
+    assert obs["neighbors_mask"].all() and obs["goals_mask"].all()
+
+
 @pytest.mark.parametrize("comm_radius", [None, 3.0])
-def test_observe_batch_matches_per_env_obs(comm_radius):
-    """The batched observation equals each env's own _obs bit for bit, zeros in the padding."""
-    from sim.navigation import NavigationEnv, observe_batch
+def test_observe_batch_equals_the_per_env_reference_with_zero_padding(comm_radius):
+    """Each env's rows of a batch are the per-env reference observation bit for bit, zeros in the padding."""
     envs = [NavigationEnv(n_robots=(1, 4), n_goals=(1, 4), terrain=t, seed=k, comm_radius=comm_radius,
                           record=False)
             for k, t in enumerate(["open", "rooms", "obstacles", "open", "cross_corridor"])]
@@ -545,7 +576,7 @@ def test_observe_batch_matches_per_env_obs(comm_radius):
         batch = observe_batch(envs, M, Kn, Kg)
         assert batch["neighbors"].shape[1] == Kn and batch["goals"].shape[1] == Kg
         for e, env in enumerate(envs):
-            o, A = env._obs(), env.n_agents
+            o, A = reference_observation(env), env.n_agents
             rows = slice(e * M, e * M + A)
             np.testing.assert_array_equal(batch["local"][rows], o["local"])
             assert batch["agent_mask"][rows].all() and not batch["agent_mask"][e * M + A:(e + 1) * M].any()
@@ -558,11 +589,27 @@ def test_observe_batch_matches_per_env_obs(comm_radius):
                 assert not batch[c][e * M + A:(e + 1) * M].any()
 
 
+@pytest.mark.parametrize("batched", [True, False])
+def test_vec_keeps_the_observation_it_returned(batched):
+    """VecEnv._obs is the observation the last reset/step returned, on both stepping paths, also
+    across auto-resets: the current observation of every env, never a stale one."""
+    v = sim.make_vec("navigation", n_envs=3, seed=2, n_robots=(1, 4), n_goals=(1, 4), time_limit_s=0.5)
+    if not batched:
+        v._observe_batch = None
+    obs, rng, n_ended = v.reset(), np.random.default_rng(0), 0
+    for _ in range(12):
+        assert v._obs is obs
+        K = {"neighbors": obs["neighbors"].shape[1], "goals": obs["goals"].shape[1]}
+        _assert_same(obs, observe_batch(v.envs, v.max_agents, K["neighbors"], K["goals"]))
+        obs, _, _, _, info = v.step(rng.uniform(-2, 2, size=(v.n_slots, 2)))
+        n_ended += len(info["episodes"])
+    assert n_ended >= 3
+
+
 @pytest.mark.parametrize("fixed_entity_pad", [False, True])
 def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
     """VecEnv's one-pass observation path gives the per-env path's outputs bit for bit,
     auto-resets (final_obs, episodes) included."""
-    import sim
 
     def make():
         return sim.make_vec("navigation", n_envs=3, seed=5, n_robots=(1, 4), n_goals=(1, 4),
@@ -594,7 +641,6 @@ def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
 
 # ---- geodesic shaping field --------------------------------------------------------------------
 def _door_world(door_m):
-    from sim.world import World
     w = World(bounds=(-10, -10, 10, 10))                       # a wall along x = 0 with one door
     w.add_wall(-0.15, -10, 0.15, 3.0)
     w.add_wall(-0.15, 3.0 + door_m, 0.15, 10)
@@ -603,8 +649,6 @@ def _door_world(door_m):
 
 
 def test_geodesic_field_goes_through_a_narrow_door_and_is_smooth():
-    from sim.geodesic import GeodesicField
-    from sim.navigation import SHAPING_INFLATE
     f = GeodesicField(_door_world(1.4), [[3.0, 0.0]], inflate=SHAPING_INFLATE)   # the hardest rooms' door
     d = f.distance(np.array([[-3.0, 0.0], [3.0, 0.0]]))[:, 0]
     straight, via_door_edge = 6.0, 2 * math.hypot(3.0, 3.0)
@@ -616,8 +660,6 @@ def test_geodesic_field_goes_through_a_narrow_door_and_is_smooth():
 
 
 def test_geodesic_field_of_a_walled_in_goal_stays_finite():
-    from sim.geodesic import GeodesicField
-    from sim.world import World
     w = World(bounds=(-10, -10, 10, 10))
     for rect in [(-1.3, -1.3, 1.3, -1.0), (-1.3, 1.0, 1.3, 1.3), (-1.3, -1.3, -1.0, 1.3), (1.0, -1.3, 1.3, 1.3)]:
         w.add_wall(*rect)
@@ -630,7 +672,6 @@ def test_geodesic_field_of_a_walled_in_goal_stays_finite():
 
 def test_geodesic_shaping_reaches_every_curriculum_goal():
     """The shaping grid connects every level of the curriculum: no robot start reads a goal as unreachable."""
-    from sim.terrains import CURRICULUM
     for terrain, difficulty in CURRICULUM:
         for seed in range(3):
             env = nav(terrain=terrain, difficulty=difficulty, n_robots=4, n_goals=4, seed=seed,
@@ -640,7 +681,6 @@ def test_geodesic_shaping_reaches_every_curriculum_goal():
 
 
 def test_step_batch_refuses_envs_with_different_reward_options():
-    from sim.navigation import step_batch
     a, b = nav(n_robots=1, n_goals=1, seed=0), nav(n_robots=1, n_goals=1, seed=1, shaping_target="matching")
     a.reset(), b.reset()
     with pytest.raises(ValueError, match="share"):

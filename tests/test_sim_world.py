@@ -2,8 +2,10 @@
 
 import numpy as np
 import pytest
+from sim_reference import reference_step
 
-from sim.world import CMD_HIGH, World, body_to_world, local_map_offsets, world_to_body
+import sim.pymunk_calls
+from sim.world import CMD_HIGH, World, body_to_world, local_map_offsets, step_worlds, world_to_body
 
 
 def one_robot(yaw=0.0, walls=()):
@@ -197,10 +199,6 @@ def test_step_worlds_is_bit_identical_to_the_per_world_loop(monkeypatch):
     """step_worlds of a batch, each world's own step() and the per-world loop it replaced
     (tests/sim_reference.py), also with pymunk's public API only (sim.pymunk_calls.PublicCalls),
     leave every world with the same bits: state, poses, velocities, contacts, time."""
-    import sim.pymunk_calls
-    from sim.world import step_worlds
-    from sim_reference import reference_step
-
     batched, alone, reference = _scenes(), _scenes(), _scenes()
     monkeypatch.setattr(sim.pymunk_calls, "FAST", False)
     public = _scenes()
