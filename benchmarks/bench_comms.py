@@ -63,6 +63,10 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+# Imported with the module: a spawned worker has gRPC loaded before its CPU clock starts.
+from comms import HubClient, HubError  # noqa: E402
+
 STATE_DIM = 7
 PATHS = ("unary", "stream")
 
@@ -91,7 +95,6 @@ def robot_loop(address, robot_id, path, rate_hz, t_start, duration_s, phase):
     Returns a dict: lists total/publish/fetch (ms), acks [(t_ack, sequence)],
     reads [(t_read, t_done, {id: sequence})]; errors (failed calls) and t_leave
     (monotonic s when it unsubscribed)."""
-    from comms import HubClient, HubError
     client = HubClient(address, robot_id, deadline_s=2.0)
     state = np.zeros(STATE_DIM)
     state[0] = robot_id
@@ -125,7 +128,6 @@ def one_robot_loop(address, n_per_path, block, hub_pid):
     """One robot, back to back, alternating blocks of `block` updates per path.
 
     Also sums, per path, the CPU seconds of the hub process and of this one."""
-    from comms import HubClient
     client = HubClient(address, 1, deadline_s=2.0)
     state = np.zeros(STATE_DIM)
     out = {p: {"total": [], "publish": [], "fetch": [], "hub_cpu": 0.0, "cpu": 0.0} for p in PATHS}
@@ -156,7 +158,6 @@ def process_worker(task, args, queue):
         queue.put(one_robot_loop(*args))
         return
     address, robot_ids, phases, path, rate_hz, t_start, duration_s = args
-    __import__("comms")                               # imported before the CPU clock starts
     cpu0 = time.process_time()
     results = {}
     threads = [threading.Thread(target=lambda rid=rid, ph=ph: results.__setitem__(
@@ -263,7 +264,7 @@ def load_average():
         return "n/a"
 
 
-def main(argv=None):
+def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n1", type=int, default=2000, help="updates per path in the 1-robot scenario")
     parser.add_argument("--robots", type=int, default=20)
@@ -280,12 +281,13 @@ def main(argv=None):
             parser.error(f"--{name}: expected a positive int, got {getattr(args, name)}")
     if not (args.rate > 0 and args.duration > 0):
         parser.error(f"--rate and --duration: expected positive numbers, got {args.rate}, {args.duration}")
-    n_procs = min(args.procs, args.robots)
-    print(f"bench_comms: loopback, hub in its own process; cpu count {os.cpu_count()}; "
-          f"load average at start {load_average()} (shared machine: timings are noisy)")
+    return args
+
+
+def measure(args, n_procs):
+    """Both scenarios against one hub process; returns (one, many, cpu) for the reports below."""
     hub, address = start_hub()
     try:
-        from comms import HubClient
         with HubClient(address, 10_000) as other:    # one neighbour for the 1-robot updates
             other.publish(np.ones(STATE_DIM))
             one = in_processes([("one", (address, args.n1, 200, hub.pid))], 300)[0]
@@ -303,7 +305,10 @@ def main(argv=None):
     finally:
         hub.terminate()
         hub.wait(10)
+    return one, many, cpu
 
+
+def report_one(args, one):
     print(f"\n1 robot, back to back, {args.n1} updates per path in alternating blocks "
           "(one neighbour on the hub):")
     for p in PATHS:
@@ -315,6 +320,9 @@ def main(argv=None):
         print(f"    CPU per update: hub {1e3 * one[p]['hub_cpu'] / args.n1:.3f} ms, "
               f"robot process {1e3 * one[p]['cpu'] / args.n1:.3f} ms")
 
+
+def report_many(args, n_procs, one, many, cpu):
+    """Print the N-robot scenario; returns {path: the summary's numbers}."""
     print(f"\n{args.robots} robots @ {args.rate:g} Hz, {args.rounds} x {args.duration:g} s per path "
           f"in {n_procs} process(es), {'aligned' if args.aligned else 'spread'} phases:")
     summary = {}
@@ -338,7 +346,10 @@ def main(argv=None):
                       1e3 * cpu[p]["hub"] / total.size, 1e3 * cpu[p]["robots"] / total.size,
                       1e3 * one[p]["hub_cpu"] / args.n1, 1e3 * one[p]["cpu"] / args.n1)
         print(f"    CPU per update: hub {summary[p][4]:.3f} ms, robot processes {summary[p][5]:.3f} ms")
+    return summary
 
+
+def report_summary(args, summary):
     print(f"\nsummary (load average at end {load_average()}):")
     print(f"  {'':40s} {'unary':>9s} {'stream':>9s}   stream/unary")
     rows = [("1 robot p50 (ms)", 0), (f"{args.robots} robots p50 (ms)", 1),
@@ -356,6 +367,17 @@ def main(argv=None):
         ok_ratio = ratio[p] <= 10 and summary[p][3] == 0
         print(f"  {p}: ratio <= 10 with zero lost updates {'met' if ok_ratio else 'NOT met'}; "
               f"p99 <= 10 ms {'met' if summary[p][2] <= 10 else 'NOT met'}")
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    n_procs = min(args.procs, args.robots)
+    print(f"bench_comms: loopback, hub in its own process; cpu count {os.cpu_count()}; "
+          f"load average at start {load_average()} (shared machine: timings are noisy)")
+    one, many, cpu = measure(args, n_procs)
+    report_one(args, one)
+    summary = report_many(args, n_procs, one, many, cpu)
+    report_summary(args, summary)
     return 0
 
 

@@ -4,7 +4,7 @@
     multientity deploy --robots 3 --mode free --kill 1@5   # free-running; robot 1 dies at t = 5 s
     multientity deploy --robots 4 --goals 3 --terrain cross_corridor --checkpoint runs/x/policy.npz
 
-Processes (comms/deploy.py): the hub; the world (this process: physics, each
+Processes (multientity/deploy.py): the hub; the world (this process: physics, each
 robot's sensors and state estimate); one process per robot running the
 policy on its own observation plus the neighbour states it fetches from the
 hub. ``--mode sync``: the world steps when every live robot's action for the
@@ -22,6 +22,10 @@ from __future__ import annotations
 
 import os
 import sys
+
+import numpy as np
+
+from multientity.deploy import DeployError, deploy, load_navigation_policy, run_in_process, save_outputs
 
 HELP = "run a navigation episode decentralized: hub + world + one process per robot (sync or free)"
 DEFAULT_CHECKPOINT = "checkpoints/navigation_gee.npz"
@@ -51,7 +55,7 @@ def add_arguments(parser) -> None:
 
 
 def _parse(args):
-    """Validated keyword arguments of comms.deploy.deploy; ValueError naming the option."""
+    """Validated keyword arguments of multientity.deploy.deploy; ValueError naming the option."""
     if args.robots < 1 or args.robots > 10:
         raise ValueError(f"--robots: expected an int in [1, 10], got {args.robots}")
     goals = args.robots if args.goals is None else args.goals
@@ -92,10 +96,6 @@ def _fmt(stat):
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from comms.deploy import DeployError, deploy, load_navigation_policy, run_in_process, save_outputs
-
     try:
         kw = _parse(args)
         # Fail on a wrong-task or mismatched checkpoint before starting any process.

@@ -14,6 +14,8 @@ import sys
 import threading
 import time
 
+from comms import HubServer
+
 HELP = "run the gRPC hub robots use to share their states (loopback by default)"
 
 
@@ -37,8 +39,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from comms import HubServer
-
     if args.duration is not None and not args.duration > 0:
         raise SystemExit(f"--duration: expected a positive number of seconds, got {args.duration}")
     host = f"[{args.host}]" if ":" in args.host and not args.host.startswith("[") else args.host

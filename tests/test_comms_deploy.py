@@ -1,4 +1,4 @@
-"""comms/deploy.py and ``multientity deploy``: decentralized navigation over the hub.
+"""multientity/deploy.py and ``multientity deploy``: decentralized navigation over the hub.
 
 - the robot's neighbour entities, rebuilt from shared states, equal the env's rows bit for bit;
 - sync mode over gRPC (hub process + one process per robot) reproduces the
@@ -10,13 +10,15 @@
 - no process is left behind.
 """
 
+import json
 import multiprocessing as mp
 
 import numpy as np
 import pytest
 
-from comms.deploy import deploy, load_navigation_policy, robot_observation, run_in_process
+from gee import ActorCritic
 from multientity import cli
+from multientity.deploy import deploy, load_navigation_policy, robot_observation, run_in_process
 from rl import PPOConfig
 from rl.policy import save_checkpoint
 from sim.navigation import NavigationEnv, neighbor_features, robot_states, state_dim
@@ -24,7 +26,6 @@ from sim.navigation import NavigationEnv, neighbor_features, robot_states, state
 
 def write_policy(path, task="navigation", seed=3, scale=4.0, env_options=None):
     """An untrained navigation policy file (weights scaled up so that actions vary a lot)."""
-    from gee import ActorCritic
     env = NavigationEnv()
     arch = dict(local_dim=env.local_dim, entity_dims=dict(env.entity_dims), action_dim=env.action_dim,
                 encoder="gee", seed=seed, dtype="float32")
@@ -110,7 +111,6 @@ def test_sync_deployment_equals_the_in_process_episode_bit_for_bit(policy):
 
 
 def test_deploy_command_writes_trajectory_gif_and_confirms_equality(policy, tmp_path, capsys):
-    import json
     out = tmp_path / "run"
     rc = cli.main(["deploy", "--robots", "2", "--goals", "2", "--checkpoint", policy, "--seed", "2",
                    "--time-limit", "2", "--timeout", "3", "--out", str(out)])
