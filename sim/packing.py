@@ -51,9 +51,9 @@ times ``dt`` = 0.1 s). ``reward_form="paper"``, the table as written:
 - ``neighbor`` [-1]: fraction of robots with another robot centre closer than 1 m.
 
 ``progress`` and ``box_position`` pay every decision while boxes sit in or near
-the site and stop when the episode succeeds: keeping all boxes but the last
-on the centre and the last just outside earns more discounted return than
-packing it whenever more than about 10-14 s remain (the test
+the site and stop when the episode succeeds: keeping three of four boxes on
+the centre and the last 1.6 m out earns about 0.16 per decision, more
+discounted return than packing it whenever more than about 4 s remain (the test
 ``test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole``).
 ``reward_form="offset"`` subtracts each per-decision term's maximum (same
 slopes, every term <= 0): ``progress`` ``N_in / N - 1``, ``box_position``
