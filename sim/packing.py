@@ -82,7 +82,7 @@ import numpy as np
 from .navigation import MAP_MODES, _count_range, neighbor_features, others_index, robot_states
 from .packing_reward import (BOX_SPEED_MAX, DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SITE_RADIUS,  # noqa: F401
                              reward_terms, reward_terms_batch)
-from .render import draw
+from .render import draw, save_gif
 from .world import CMD_HIGH, CMD_LOW, ROBOT_SIZE, World, body_to_world, local_map_offsets, local_maps
 from .world import step_worlds, write_in_body_frames
 
@@ -333,14 +333,21 @@ class PackingEnv:
         return obs
 
     # ---- rendering ---------------------------------------------------------------
-    def render(self):
-        """A matplotlib figure of now: the site as the goal marker, robots and boxes."""
+    def render(self, path=None):
+        """GIF of the recorded episode at ``path`` (returns the path; the site's centre drawn as a goal
+        marker), or a figure of now when None (the site as a 1.5 m circle)."""
         if self.world is None:
             raise ValueError("call reset() before render()")
+        if path is not None:
+            if not self._snaps:
+                raise ValueError("nothing recorded: create the env with record=True")
+            return save_gif(self.world, self._snaps, path, np.zeros((1, 2)), fps=int(round(1 / self.dt)),
+                            title="packing")
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 6))
-        draw(self.world, ax, goals=np.zeros((1, 2)))
-        ax.add_patch(plt.Circle((0.0, 0.0), self.site_radius, fill=False, color="green"))
+        ax.add_patch(plt.Circle((0.0, 0.0), self.site_radius, color="tab:green", alpha=0.3))
+        draw(self.world, ax)
+        ax.autoscale_view()
         ax.set_title(f"packing: t = {self.steps * self.dt:.1f} s, {int(self.in_site.sum())}/{self.n_boxes} boxes")
         return fig
 

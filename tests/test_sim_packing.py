@@ -428,3 +428,14 @@ def test_two_iteration_training_run_on_packing(tmp_path):
     assert (tmp_path / "policy.npz").exists() and (tmp_path / "progress.csv").exists()
     rows = (tmp_path / "progress.csv").read_text().splitlines()
     assert len(rows) == 3 and isinstance(out, dict)
+
+
+def test_render_figure_and_gif(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    env = pack(n_robots=2, n_boxes=2, time_limit_s=0.3)
+    env.reset()
+    for _ in range(3):
+        env.step(np.zeros((2, 3)))
+    assert env.render() is not None
+    assert env.render(tmp_path / "ep.gif").exists()
