@@ -25,7 +25,6 @@ import sys
 
 import numpy as np
 
-from multientity.deploy import DeployError, deploy, load_navigation_policy, run_in_process, save_outputs
 
 HELP = "run a navigation episode decentralized: hub + world + one process per robot (sync or free)"
 DEFAULT_CHECKPOINT = "checkpoints/navigation_gee.npz"
@@ -96,6 +95,9 @@ def _fmt(stat):
 
 
 def run(args) -> int:
+    # gRPC is imported only by the commands that talk to the hub (the console imports every subcommand).
+    from multientity.deploy import DeployError, deploy, load_navigation_policy, run_in_process, save_outputs
+
     try:
         kw = _parse(args)
         # Fail on a wrong-task or mismatched checkpoint before starting any process.

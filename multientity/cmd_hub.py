@@ -14,7 +14,6 @@ import sys
 import threading
 import time
 
-from comms import HubServer
 
 HELP = "run the gRPC hub robots use to share their states (loopback by default)"
 
@@ -39,6 +38,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from comms import HubServer        # gRPC only for the commands that use it
+
     if args.duration is not None and not args.duration > 0:
         raise SystemExit(f"--duration: expected a positive number of seconds, got {args.duration}")
     host = f"[{args.host}]" if ":" in args.host and not args.host.startswith("[") else args.host

@@ -27,7 +27,7 @@ Observation (all entity states in the ego body frame: x forward, y left):
   These rows are a pure function of the robots' shared state vectors
   (:func:`robot_states`, layout :func:`state_slices`) computed by
   :func:`neighbor_features`; the env and a deployed robot process
-  (``comms/deploy.py``, which fetches the others' states from the hub) call
+  (``multientity/deploy_robot.py``, which fetches the others' states from the hub) call
   the same function, so both see bit-identical neighbour entities.
 - ``goals (A, G, 6)``: relative position (2), distance (1, m), unit direction
   (2), reached flag (1). A reached goal stays an entity (mask True) with its

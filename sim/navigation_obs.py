@@ -4,7 +4,7 @@ Every name here is also importable from :mod:`sim.navigation`, whose
 docstring lists what each row holds. A robot's ``neighbors`` rows are a pure
 function of the robots' shared state vectors (:func:`robot_states`, layout
 :func:`state_slices`) computed by :func:`neighbor_features`; the env and a
-deployed robot process (``comms/deploy.py``) call the same function, so both
+deployed robot process (``multientity/deploy_robot.py``) call the same function, so both
 see bit-identical neighbour entities. :func:`observe_batch` builds the
 observations of several envs at once; a lone env's observation is its
 one-env case (``NavigationEnv._obs`` in :mod:`sim.navigation`).

@@ -79,9 +79,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .navigation import MAP_MODES, _count_range, neighbor_features, others_index, robot_states
+from .navigation import MAP_MODES, _count_range
+from .navigation_obs import neighbor_features, others_index, robot_states
 from .packing_reward import (BOX_SPEED_MAX, DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SITE_RADIUS,  # noqa: F401
                              reward_terms, reward_terms_batch)
+from .padding import pad_entities, padded
 from .render import draw, save_gif
 from .world import CMD_HIGH, CMD_LOW, ROBOT_SIZE, World, body_to_world, local_map_offsets, local_maps
 from .world import step_worlds, write_in_body_frames
@@ -352,15 +354,6 @@ class PackingEnv:
         return fig
 
 
-def _stack(mask, rows):
-    """Per-env arrays ``rows[e] (n_e, ...)`` zero-padded into one ``(E, K, ...)``; ``mask (E, K)`` marks
-    the filled entries."""
-    cat = np.concatenate(rows)
-    out = np.zeros(mask.shape + cat.shape[1:], dtype=cat.dtype)
-    out[mask] = cat
-    return out
-
-
 def observe_batch(envs, slots, n_neighbors, n_boxes):
     """The observations of several PackingEnvs (same layout) in the slot layout of :class:`sim.vec.VecEnv`.
 
@@ -377,14 +370,14 @@ def observe_batch(envs, slots, n_neighbors, n_boxes):
     worlds = [env.world for env in envs]
     live = np.arange(M) < np.array([env.n_agents for env in envs])[:, None]              # (E, M)
     blive = np.arange(Kb) < np.array([env.n_boxes for env in envs])[:, None]             # (E, Kb)
-    pos, yaw, vel, omega = (_stack(live, [getattr(w, k) for w in worlds])
+    pos, yaw, vel, omega = (padded(live, [getattr(w, k) for w in worlds])
                             for k in ("robot_pos", "robot_yaw", "robot_vel", "robot_omega"))
-    cmd = _stack(live, [env.cmd for env in envs])
-    hist = _stack(live, [env.hist[-T:].transpose(1, 0, 2) for env in envs]).transpose(2, 0, 1, 3)  # (T, E, M, 2)
-    frac = _stack(live, [np.full(env.n_agents, 1.0 - env.steps / env.max_steps) for env in envs])
-    bpos = _stack(blive, [w.box_pos for w in worlds])                                    # (E, Kb, 2)
-    bhist = _stack(blive, [env.box_hist[-T:].transpose(1, 0, 2) for env in envs])        # (E, Kb, T, 2)
-    flag = _stack(blive, [env.in_site.astype(np.float64) for env in envs])
+    cmd = padded(live, [env.cmd for env in envs])
+    hist = padded(live, [env.hist[-T:].transpose(1, 0, 2) for env in envs]).transpose(2, 0, 1, 3)  # (T, E, M, 2)
+    frac = padded(live, [np.full(env.n_agents, 1.0 - env.steps / env.max_steps) for env in envs])
+    bpos = padded(blive, [w.box_pos for w in worlds])                                    # (E, Kb, 2)
+    bhist = padded(blive, [env.box_hist[-T:].transpose(1, 0, 2) for env in envs])        # (E, Kb, T, 2)
+    flag = padded(blive, [env.in_site.astype(np.float64) for env in envs])
     local = np.zeros((E, M, L))
     if e0.n_map:
         local[live, LOCAL_DIM:] = local_maps(worlds, e0.map_stride).reshape(-1, e0.n_map)
@@ -405,10 +398,7 @@ def observe_batch(envs, slots, n_neighbors, n_boxes):
     nb_mask &= real.reshape(N, M - 1)
     nb[~nb_mask] = 0.0
     K = int(n_neighbors)
-    if K > M - 1:
-        nb = np.concatenate([nb, np.zeros((N, K - (M - 1), nb.shape[2]))], 1)
-        nb_mask = np.concatenate([nb_mask, np.zeros((N, K - (M - 1)), dtype=bool)], 1)
-    nb, nb_mask = nb[:, :K], nb_mask[:, :K]
+    nb, nb_mask = pad_entities(nb, K)[:, :K], pad_entities(nb_mask, K)[:, :K]
     bx = np.empty((E, M, Kb, 5 + 2 * H))
     flat = bx.reshape(N, Kb, 5 + 2 * H)
     write_in_body_frames(flat[..., 0:2], (bpos[:, None] - pos[:, :, None]).reshape(N, Kb, 2), c, s)
@@ -446,7 +436,7 @@ def step_batch(envs, actions):
     worlds = [env.world for env in envs]
     live = np.arange(max(env.n_agents for env in envs)) < np.array([env.n_agents for env in envs])[:, None]
     blive = np.arange(max(env.n_boxes for env in envs)) < np.array([env.n_boxes for env in envs])[:, None]
-    pos0, box0 = _stack(live, [w.robot_pos for w in worlds]), _stack(blive, [w.box_pos for w in worlds])
+    pos0, box0 = padded(live, [w.robot_pos for w in worlds]), padded(blive, [w.box_pos for w in worlds])
     for env, w, a in zip(envs, worlds, actions):
         env.cmd = w.set_velocity_commands(np.clip(np.asarray(a, dtype=np.float64), e0.action_low,
                                                   e0.action_high)).copy()
@@ -456,8 +446,8 @@ def step_batch(envs, actions):
         env.steps += 1
         env.hist[:-1], env.box_hist[:-1] = env.hist[1:].copy(), env.box_hist[1:].copy()
         env.hist[-1], env.box_hist[-1] = w.robot_pos, w.box_pos
-    pos, bpos = _stack(live, [w.robot_pos for w in worlds]), _stack(blive, [w.box_pos for w in worlds])
-    bvel = _stack(blive, [w.box_vel for w in worlds])
+    pos, bpos = padded(live, [w.robot_pos for w in worlds]), padded(blive, [w.box_pos for w in worlds])
+    bvel = padded(blive, [w.box_vel for w in worlds])
     inside = (np.hypot(bpos[..., 0], bpos[..., 1]) <= e0.site_radius) & blive
     success = (inside | ~blive).all(1)
     terms = reward_terms_batch(pos, live, bpos, bvel, blive, success, e0.dt, e0.scales, e0.reward_form,

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .navigation import ordered_sum
+from .navigation_reward import ordered_sum
 from .world import CMD_HIGH
 
 SITE_RADIUS = 1.5                                         # m, the packing site's radius

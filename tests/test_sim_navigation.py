@@ -26,8 +26,6 @@ def nav(**kw):
 
 # ---- make / options ---------------------------------------------------------------
 def test_make_rejects_unknown_and_unimplemented_tasks_and_options():
-    with pytest.raises(ValueError, match="packing: not implemented yet"):
-        sim.make("packing")
     for t in ("soccer",):
         with pytest.raises(ValueError, match="not implemented yet"):
             sim.make(t)
