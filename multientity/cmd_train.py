@@ -68,6 +68,7 @@ def add_arguments(parser):
     parser.add_argument("--robots", default=None,
                         help="robots per episode: N or MIN-MAX (default: navigation 1-4, centroid 1-6)")
     parser.add_argument("--goals", default="1-4", help="goals per episode (navigation): N or MIN-MAX")
+    parser.add_argument("--boxes", default="1-4", help="boxes per episode (packing): N or MIN-MAX")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
     parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default="geodesic",
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
@@ -131,6 +132,10 @@ def env_options_from_args(args) -> dict:
                 raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}")
         if scales:
             opts["reward_scales"] = scales
+    if args.task == "packing":     # trained on the distance curriculum (sim/packing.py)
+        opts.update(n_boxes=parse_range(args.boxes), curriculum=True)
+        if getattr(args, "reward_form", None):
+            opts["reward_form"] = args.reward_form
     return opts
 
 
@@ -155,8 +160,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # Options that define a run: on --resume they come from its run.json, and giving a
 # different value is an error (everything else -- iterations, minutes, checkpointing,
 # validation -- may change between the pieces of a run).
-RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "terrain", "shaping_metric",
-                "shaping_target", "reward_scale", "reward_form", "dtype", "seed") + tuple(
+RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
+                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "dtype", "seed") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -233,6 +238,8 @@ def run(args) -> int:
     if args.task == "navigation":
         env_options.setdefault("reward_form", "paper")          # stored, so evaluation rebuilds the same reward
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
+    if args.task == "packing":
+        env_options.setdefault("reward_form", "paper")
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)
     cfg_kw = {"num_steps_per_env": args.steps_per_env}

@@ -177,3 +177,14 @@ def test_report_commands_write_under_runs_unless_told_to_update_the_shipped_repo
     for cmd in (["compare-mpc"], ["reproduce", "navigation"]):
         err = _error_line(capsys, cmd + ["--update-reports", "--out", str(tmp_path / "x")])
         assert "--out and --update-reports exclude each other" in err, cmd
+
+
+def test_train_packing_stores_its_task_options(tmp_path):
+    import json
+    out = tmp_path / "pack"
+    assert cli.main(["train", "packing", "--iterations", "1", "--envs", "2", "--steps-per-env", "8",
+                     "--num-mini-batches", "2", "--num-learning-epochs", "1", "--robots", "1-2", "--boxes", "2",
+                     "--out", str(out)]) == 0
+    opts = json.loads((out / "run.json").read_text())["env_options"]
+    assert opts["n_boxes"] == 2 and opts["curriculum"] is True and opts["reward_form"] == "paper"
+    assert (out / "policy.npz").is_file()
