@@ -1,23 +1,21 @@
-"""The network, top to bottom: layers, masked max-pool, Global Entity Encoder,
-the concatenation baseline, and the actor-critic that puts them together.
+"""The network: Global Entity Encoder, the concatenation baseline, and the
+actor-critic that puts them together, on the layers of ``gee/layers.py``.
 
-Every layer follows the CS231n pattern: ``forward`` keeps what ``backward``
-needs in ``self.cache``; ``backward(dout)`` returns the gradient w.r.t. the
-layer's input and *accumulates* parameter gradients into ``self.grads``.
-Nothing here is automatic: each backward carries a comment with the equation
-it implements (notebook 01 derives them).
+Every module follows the CS231n pattern of the layers: ``forward`` keeps what
+``backward`` needs; ``backward(dout)`` returns the gradient w.r.t. the input
+and *accumulates* parameter gradients into ``self.grads``. Nothing here is
+automatic: each backward carries a comment with the equation it implements
+(notebook 01 derives them). The layers are re-exported here
+(``from gee.network import Linear`` works).
 
 Conventions
 -----------
 - ``B`` batch (agents), ``K`` entities of one category, ``d`` entity feature
-  size, ``H`` channels. Parameters are named and shaped as in PyTorch:
-  ``"<prefix>.<i>.weight"`` is ``(out, in)``, ``"<prefix>.<i>.bias"`` is
-  ``(out,)``, where ``i`` is the module's index in an ``nn.Sequential`` of
-  alternating Linear / activation modules (so ``0, 2, 4, ...``). A port loads
-  ``params`` into ``torch.nn.Linear`` layers unchanged.
-- Parameter arrays are owned by the layers; every ``params`` dict holds
-  references to them (an optimizer updating ``params[k]`` in place updates the
-  layer). ``grads`` has the same keys and shapes.
+  size, ``H`` channels. Parameters are named and shaped as in PyTorch
+  (``"<prefix>.<i>.weight"`` is ``(out, in)``, ``"<prefix>.<i>.bias"`` is
+  ``(out,)``, ``i`` the index in an ``nn.Sequential``); every module's
+  ``params`` and ``grads`` reference the arrays owned by its layers
+  (:class:`gee.layers.Module`).
 - Entity features are whatever the task puts in them (body frame of the ego
   robot, SI units); this file is agnostic.
 
@@ -36,198 +34,18 @@ computed but excluded from the max and receive exactly zero gradient.
 
 from __future__ import annotations
 
-import math
 from typing import Mapping
 
 import numpy as np
 from scipy.special import expit
 
+from gee.layers import ACTIVATIONS, ELU, MLP, Linear, MaskedMaxPool, Module, ReLU, Tanh, softplus
+
+__all__ = ["GlobalEntityEncoder", "ConcatEncoder", "ActorCritic",
+           # re-exported from gee.layers
+           "Module", "Linear", "ELU", "Tanh", "ReLU", "ACTIVATIONS", "MLP", "MaskedMaxPool", "softplus"]
+
 _DTYPES = (np.float32, np.float64)
-
-
-# ----------------------------------------------------------------------------
-# Layers
-# ----------------------------------------------------------------------------
-
-class Linear:
-    """Affine map ``y = x W^T + b`` on the last axis.
-
-    Shapes: ``x (N, in)`` -> ``y (N, out)``; ``weight (out, in)``, ``bias (out,)``.
-    Initialisation is PyTorch's default: ``U(-1/sqrt(in), 1/sqrt(in))`` for
-    both, times ``init_scale`` (small for output heads).
-    """
-
-    def __init__(self, in_dim: int, out_dim: int, rng: np.random.Generator,
-                 dtype=np.float64, init_scale: float = 1.0):
-        bound = init_scale / math.sqrt(in_dim)
-        self.params = {
-            "weight": rng.uniform(-bound, bound, size=(out_dim, in_dim)).astype(dtype),
-            "bias": rng.uniform(-bound, bound, size=(out_dim,)).astype(dtype),
-        }
-        self.grads = {k: np.zeros_like(v) for k, v in self.params.items()}
-        self.cache = None
-
-    def forward(self, x: np.ndarray) -> np.ndarray:
-        self.cache = x
-        y = x @ self.params["weight"].T
-        y += self.params["bias"]
-        return y
-
-    # y = x W^T + b  =>  dL/dx = dy W,  dL/dW = dy^T x,  dL/db = sum_n dy_n
-    # input_grad=False skips dL/dx where nobody needs it (a first layer fed by data).
-    # ((x^T dy)^T and 1^T dy are ~5 % faster here but round differently, which
-    # would break bit-reproduction of the shipped training runs.)
-    def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True):
-        x = self.cache
-        if param_grads:
-            self.grads["weight"] += dout.T @ x
-            self.grads["bias"] += dout.sum(axis=0)
-        return dout @ self.params["weight"] if input_grad else None
-
-
-class ELU:
-    """``elu(z) = z`` for ``z > 0``, ``exp(z) - 1`` otherwise (alpha = 1).
-
-    Written as ``max(z, exp(min(z, 0)) - 1)`` (equal because
-    ``exp(z) - 1 >= z`` for all z), so NumPy's vectorised ``exp`` runs once
-    over the array (``expm1`` is not vectorised and costs several times more;
-    the difference is below 1e-16 absolute).
-    """
-
-    def __init__(self):
-        self.cache = None
-
-    def forward(self, z: np.ndarray) -> np.ndarray:
-        e = np.minimum(z, 0)
-        np.exp(e, out=e)                     # e = exp(min(z, 0)) = elu'(z)
-        out = e - 1
-        np.maximum(z, out, out=out)
-        self.cache = e
-        return out
-
-    # elu'(z) = 1 for z > 0 and exp(z) for z <= 0, i.e. exp(min(z, 0)) = e.
-    def backward(self, dout: np.ndarray, param_grads: bool = True) -> np.ndarray:
-        return dout * self.cache
-
-
-class Tanh:
-    """``tanh(z)``."""
-
-    def __init__(self):
-        self.cache = None
-
-    def forward(self, z: np.ndarray) -> np.ndarray:
-        self.cache = np.tanh(z)
-        return self.cache
-
-    # d tanh(z)/dz = 1 - tanh(z)^2
-    def backward(self, dout: np.ndarray, param_grads: bool = True) -> np.ndarray:
-        return dout * (1 - self.cache ** 2)
-
-
-class ReLU:
-    """``max(z, 0)``; the derivative at exactly 0 is taken as 0 (as in PyTorch)."""
-
-    def __init__(self):
-        self.cache = None
-
-    def forward(self, z: np.ndarray) -> np.ndarray:
-        self.cache = z > 0
-        return np.where(self.cache, z, 0).astype(z.dtype, copy=False)
-
-    # relu'(z) = 1[z > 0]
-    def backward(self, dout: np.ndarray, param_grads: bool = True) -> np.ndarray:
-        return dout * self.cache
-
-
-ACTIVATIONS = {"elu": ELU, "tanh": Tanh, "relu": ReLU}
-
-
-class MLP:
-    """``Linear -> act -> Linear -> act -> ... -> Linear [-> act]``.
-
-    Shapes: ``x (N, sizes[0])`` -> ``(N, sizes[-1])``. ``output_activation``
-    says whether the last Linear is followed by the activation too. Parameter
-    names are ``"<i>.weight"`` / ``"<i>.bias"`` with ``i`` the index in the
-    equivalent ``torch.nn.Sequential``.
-    """
-
-    def __init__(self, sizes, activation: str, rng: np.random.Generator, dtype=np.float64,
-                 output_activation: bool = False, last_init_scale: float = 1.0):
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
-        sizes = [int(s) for s in sizes]
-        if len(sizes) < 2 or min(sizes) < 1:
-            raise ValueError(f"MLP sizes must be >= 1 and at least (in, out), got {sizes}")
-        self.layers, self.params, self.grads = [], {}, {}
-        n_linear = len(sizes) - 1
-        for j in range(n_linear):
-            last = j == n_linear - 1
-            lin = Linear(sizes[j], sizes[j + 1], rng, dtype,
-                         init_scale=last_init_scale if last else 1.0)
-            idx = len(self.layers)
-            self.layers.append(lin)
-            for k in ("weight", "bias"):
-                self.params[f"{idx}.{k}"] = lin.params[k]
-                self.grads[f"{idx}.{k}"] = lin.grads[k]
-            if not last or output_activation:
-                self.layers.append(ACTIVATIONS[activation]())
-
-    def forward(self, x: np.ndarray) -> np.ndarray:
-        for layer in self.layers:
-            x = layer.forward(x)
-        return x
-
-    # Chain rule, last layer first. input_grad=False: the first layer skips dL/dx (returns None).
-    def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True):
-        for layer in reversed(self.layers[1:]):
-            dout = layer.backward(dout, param_grads)
-        return self.layers[0].backward(dout, param_grads, input_grad)
-
-
-# ----------------------------------------------------------------------------
-# Masked max-pool over entities
-# ----------------------------------------------------------------------------
-
-class MaskedMaxPool:
-    """``g[b, c] = max_{k : mask[b, k]} h[b, k, c]``.
-
-    Shapes: ``h (B, K, H)``, ``mask (B, K)`` bool -> ``g (B, H)``.
-    A row with no real entity (an empty category, e.g. a robot alone has no
-    neighbours) pools to the zero vector and passes no gradient back.
-    """
-
-    def __init__(self):
-        self.cache = None
-
-    def forward(self, h: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        B, K, H = h.shape
-        if K == 0:
-            self.cache = (h, mask, None, None)
-            return np.zeros((B, H), dtype=h.dtype)
-        all_real = bool(mask.all())
-        hm = h if all_real else np.where(mask[:, :, None], h, -np.inf)
-        g = hm.max(axis=1)
-        if not all_real:
-            g[~mask.any(axis=1)] = 0
-        self.cache = (h, mask, g, all_real)
-        return g
-
-    # The max passes its gradient to the entity that attains it:
-    #   dL/dh[b,k,c] = dL/dg[b,c] * 1[h[b,k,c] = g[b,c], mask[b,k]] / n_ties[b,c]
-    # Ties split the gradient evenly among the tied entities (like torch.amax),
-    # which keeps the input gradient permutation-equivariant. Without ties this
-    # is the usual arg-max routing. Masked entities never receive gradient.
-    def backward(self, dg: np.ndarray, param_grads: bool = True) -> np.ndarray:
-        h, mask, g, all_real = self.cache
-        if g is None:
-            return np.zeros_like(h)
-        winners = h == g[:, None, :]
-        if not all_real:
-            winners &= mask[:, :, None]
-        n_ties = winners.sum(axis=1)                      # (B, H), 0 for empty rows
-        share = dg / np.maximum(n_ties, 1).astype(dg.dtype)
-        return winners * share[:, None, :]
 
 
 # ----------------------------------------------------------------------------
@@ -265,7 +83,7 @@ def _check_dtype(dtype):
 # Global Entity Encoder (the paper's GEE) and the concatenation ablation
 # ----------------------------------------------------------------------------
 
-class GlobalEntityEncoder:
+class GlobalEntityEncoder(Module):
     """PointNet-style encoder of one entity category.
 
     ``g = max_k phi(x_k)`` over the real entities ``k``, with ``phi`` a shared
@@ -279,13 +97,13 @@ class GlobalEntityEncoder:
 
     def __init__(self, in_dim: int, hidden=(64, 32), out_dim: int = 16, activation: str = "elu",
                  seed: int | np.random.Generator = 0, dtype=np.float64):
+        super().__init__()
         self.dtype = _check_dtype(dtype)
         self.in_dim, self.out_dim = int(in_dim), int(out_dim)
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.mlp = MLP([in_dim, *hidden, out_dim], activation, rng, self.dtype, output_activation=True)
         self.pool = MaskedMaxPool()
-        self.params = {f"mlp.{k}": v for k, v in self.mlp.params.items()}
-        self.grads = {f"mlp.{k}": v for k, v in self.mlp.grads.items()}
+        self.register_child("mlp", self.mlp)
         self._shape = None
 
     def forward(self, x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -306,12 +124,8 @@ class GlobalEntityEncoder:
         dx = self.mlp.backward(dh.reshape(B * K, self.out_dim), param_grads, input_grad)
         return None if dx is None else dx.reshape(B, K, d)
 
-    def zero_grad(self):
-        for g in self.grads.values():
-            g.fill(0)
 
-
-class ConcatEncoder:
+class ConcatEncoder(Module):
     """The paper's ablation: concatenate entities in input order, zero-pad.
 
     Each slot ``k < max_entities`` contributes its features and a 1/0 flag
@@ -327,6 +141,7 @@ class ConcatEncoder:
 
     def __init__(self, in_dim: int, max_entities: int = 4, hidden=(64, 32), out_dim: int = 16,
                  activation: str = "elu", seed: int | np.random.Generator = 0, dtype=np.float64):
+        super().__init__()
         self.dtype = _check_dtype(dtype)
         if int(max_entities) < 1:
             raise ValueError(f"max_entities must be >= 1, got {max_entities}")
@@ -334,8 +149,7 @@ class ConcatEncoder:
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.mlp = MLP([self.max_entities * (in_dim + 1), *hidden, out_dim], activation, rng,
                        self.dtype, output_activation=True)
-        self.params = {f"mlp.{k}": v for k, v in self.mlp.params.items()}
-        self.grads = {f"mlp.{k}": v for k, v in self.mlp.grads.items()}
+        self.register_child("mlp", self.mlp)
         self._cache = None
 
     def forward(self, x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -362,21 +176,12 @@ class ConcatEncoder:
         dz = dz.reshape(B, self.max_entities, d + 1)
         return np.where(mask[:, :, None], dz[:, :K, :d], 0)
 
-    def zero_grad(self):
-        for g in self.grads.values():
-            g.fill(0)
-
 
 # ----------------------------------------------------------------------------
 # Actor-critic
 # ----------------------------------------------------------------------------
 
-def softplus(z: np.ndarray) -> np.ndarray:
-    """``log(1 + exp(z))``, overflow-safe."""
-    return np.logaddexp(0, z)
-
-
-class ActorCritic:
+class ActorCritic(Module):
     """One encoder per entity category, a policy head and a value head.
 
     ``features = [local, enc_1(x_1, m_1), ..., enc_E(x_E, m_E)]`` (B, L + sum H);
@@ -401,6 +206,7 @@ class ActorCritic:
                  encoder: str = "gee", encoder_hidden=(64, 32), encoder_out: int = 16,
                  policy_hidden=(128, 128, 128), value_hidden=(128, 128, 128),
                  activation: str = "elu", max_entities: int = 4, seed: int = 0, dtype=np.float64):
+        super().__init__()
         self.dtype = _check_dtype(dtype)
         if encoder not in ("gee", "concat"):
             raise ValueError(f"encoder must be 'gee' or 'concat', got {encoder!r}")
@@ -432,13 +238,10 @@ class ActorCritic:
         self.policy = MLP([feat, *policy_hidden, 2 * self.action_dim], activation, rng, self.dtype,
                           last_init_scale=0.01)
         self.value = MLP([feat, *value_hidden, 1], activation, rng, self.dtype, last_init_scale=0.01)
-        self.params, self.grads = {}, {}
         for c, enc in self.encoders.items():
-            self.params.update({f"encoders.{c}.{k}": v for k, v in enc.params.items()})
-            self.grads.update({f"encoders.{c}.{k}": v for k, v in enc.grads.items()})
-        for prefix, mlp in (("policy", self.policy), ("value", self.value)):
-            self.params.update({f"{prefix}.{k}": v for k, v in mlp.params.items()})
-            self.grads.update({f"{prefix}.{k}": v for k, v in mlp.grads.items()})
+            self.register_child(f"encoders.{c}", enc)
+        self.register_child("policy", self.policy)
+        self.register_child("value", self.value)
         self._cache = None
 
     # -- forward / backward ----------------------------------------------------
@@ -511,10 +314,6 @@ class ActorCritic:
             dinputs[c] = enc.backward(dfeat[:, offsets[j]:offsets[j + 1]], param_grads, input_grads)
         return dinputs if input_grads else None
 
-    def zero_grad(self):
-        for g in self.grads.values():
-            g.fill(0)
-
     # -- sensitivity analysis --------------------------------------------------
 
     def saliency(self, obs: Mapping[str, np.ndarray], category: str) -> np.ndarray:
@@ -546,7 +345,6 @@ class ActorCritic:
 
     @classmethod
     def from_spec(cls, spec: Mapping) -> "ActorCritic":
+        """``ActorCritic(**spec)``, freshly initialised; ``gee.build_actor_critic``
+        adds the parameters of a checkpoint and names the file on errors."""
         return cls(**dict(spec))
-
-    def n_params(self) -> int:
-        return int(sum(v.size for v in self.params.values()))
