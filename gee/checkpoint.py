@@ -14,6 +14,7 @@ missing, truncated, corrupted or mismatched file raises ``CheckpointError``
 from __future__ import annotations
 
 import contextlib
+import importlib.metadata
 import json
 import os
 import pathlib
@@ -22,6 +23,9 @@ import zipfile
 from typing import Mapping
 
 import numpy as np
+import scipy
+
+from gee.network import ActorCritic
 
 FORMAT = "multientity-checkpoint-v1"
 
@@ -31,10 +35,17 @@ class CheckpointError(ValueError):
 
 
 def _versions() -> dict:
-    import scipy
+    """The versions stamped into a checkpoint's spec.
 
-    from multientity import __version__
-    return {"multientity": __version__, "numpy": np.__version__, "scipy": scipy.__version__}
+    The project's version is that of the installed ``multientity``
+    distribution (gee imports nothing of the console package), or
+    ``"unknown"`` when gee runs from a tree that was never installed.
+    """
+    try:
+        version = importlib.metadata.version("multientity")
+    except importlib.metadata.PackageNotFoundError:
+        version = "unknown"
+    return {"multientity": version, "numpy": np.__version__, "scipy": scipy.__version__}
 
 
 def default_file_mode() -> int:
@@ -178,6 +189,25 @@ def save_actor_critic(path, ac, spec: Mapping | None = None,
     return save_checkpoint(path, ac.params, full, extra)
 
 
+def build_actor_critic(arch: Mapping, params: Mapping[str, np.ndarray] | None = None,
+                       where: str = "checkpoint") -> ActorCritic:
+    """The one network-from-spec builder: ``ActorCritic.from_spec(arch)``, then
+    (if given) ``params`` copied in with :func:`assign_params`.
+
+    ``arch`` is an ``ActorCritic.spec()`` (a checkpoint's ``"architecture"``);
+    ``params`` maps names to arrays shaped as in ``ac.params``. An
+    architecture that cannot be built, or parameters that do not fit it,
+    raise ``CheckpointError`` naming ``where`` (usually the file).
+    """
+    try:
+        ac = ActorCritic.from_spec(arch)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"{where}: cannot build its architecture: {err}") from None
+    if params is not None:
+        assign_params(ac.params, params, where=where)
+    return ac
+
+
 def load_actor_critic(path, expect: Mapping | None = None):
     """Rebuild the ``ActorCritic`` stored in ``path``; returns ``(ac, spec, extra)``.
 
@@ -185,8 +215,6 @@ def load_actor_critic(path, expect: Mapping | None = None):
     ``{"task": "navigation"}`` or ``{"architecture": {...}}`` (a dict value
     is compared key by key); a difference raises ``CheckpointError``.
     """
-    from gee.network import ActorCritic
-
     params, spec, extra = load_checkpoint(path)
     if "architecture" not in spec:
         raise CheckpointError(f"{path}: the spec has no 'architecture', so it is not a policy checkpoint")
@@ -198,9 +226,4 @@ def load_actor_critic(path, expect: Mapping | None = None):
                 raise CheckpointError(f"{path}: {key} mismatch (checkpoint, expected): {diff}")
         elif have != want:
             raise CheckpointError(f"{path}: {key} is {have!r}, expected {want!r}")
-    try:
-        ac = ActorCritic.from_spec(spec["architecture"])
-    except (TypeError, ValueError) as err:
-        raise CheckpointError(f"{path}: cannot build its architecture: {err}") from None
-    assign_params(ac.params, params, where=str(path))
-    return ac, spec, extra
+    return build_actor_critic(spec["architecture"], params, where=str(path)), spec, extra

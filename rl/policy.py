@@ -16,7 +16,8 @@ import os
 
 import numpy as np
 
-from gee import ActorCritic, CheckpointError, assign_params
+from gee import CheckpointError
+from gee import build_actor_critic as _build_ac  # rl/trainer.py resumes through this name
 from gee import load_checkpoint as _gee_load
 from gee import save_checkpoint as _gee_save
 
@@ -65,16 +66,6 @@ def _arch_in_order(spec: dict) -> dict:
             raise CheckpointError(f"entity_order {order} does not list the categories {sorted(arch['entity_dims'])}")
         arch["entity_dims"] = {c: arch["entity_dims"][c] for c in order}
     return arch
-
-
-def _build_ac(arch: dict, params: dict | None = None, where: str = "checkpoint"):
-    try:
-        ac = ActorCritic.from_spec(arch)
-    except (TypeError, ValueError) as err:
-        raise CheckpointError(f"{where}: cannot build its architecture: {err}") from None
-    if params is not None:
-        assign_params(ac.params, params, where=where)
-    return ac
 
 
 # ----------------------------------------------------------------------------
