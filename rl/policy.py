@@ -17,7 +17,7 @@ import os
 import numpy as np
 
 from gee import CheckpointError
-from gee import build_actor_critic as _build_ac  # rl/trainer.py resumes through this name
+from gee import build_actor_critic
 from gee import load_checkpoint as _gee_load
 from gee import save_checkpoint as _gee_save
 
@@ -122,7 +122,7 @@ def load_policy(path) -> Policy:
     params, spec, arrays = load_checkpoint(path)
     if "entity_order" not in spec:
         raise CheckpointError(f"{os.fspath(path)}: the spec lacks 'entity_order'")
-    ac = _build_ac(_arch_in_order(spec), params, where=os.fspath(path))
+    ac = build_actor_critic(_arch_in_order(spec), params, where=os.fspath(path))
     low, high = np.asarray(spec["action_low"], float), np.asarray(spec["action_high"], float)
     if low.shape != (ac.action_dim,) or high.shape != (ac.action_dim,) or not np.all(high > low):
         raise CheckpointError(f"{os.fspath(path)}: action bounds {low.tolist()}, {high.tolist()} do not fit "

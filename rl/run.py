@@ -21,11 +21,11 @@ import warnings
 
 import numpy as np
 
-from gee import ActorCritic
+from gee import ActorCritic, build_actor_critic
 from gee.checkpoint import atomic_path
 
 from .normalizer import ObsNormalizer, RewardScaler
-from .policy import _arch_in_order, _build_ac, load_checkpoint, load_policy, save_checkpoint
+from .policy import _arch_in_order, load_checkpoint, load_policy, save_checkpoint
 from .ppo import PPO, PPOConfig, RolloutStorage
 
 # "episodes" is the number of episodes in the statistics window (at most
@@ -154,7 +154,7 @@ class Run:
                     k == "dtype" and np.dtype(v).name == have):
                 raise ValueError(f"network[{k!r}]={v!r} differs from the checkpoint's {have!r}")
         _check_batch(ck_cfg, venv)
-        run = cls(venv, out_dir, _build_ac(_arch_in_order(spec), params, where=path), ck_cfg, opts, extra_spec)
+        run = cls(venv, out_dir, build_actor_critic(_arch_in_order(spec), params, where=path), ck_cfg, opts, extra_spec)
         os.makedirs(run.out_dir, exist_ok=True)
         run.ppo.load_state_dict(arrays)
         if run.norm is not None:

@@ -132,7 +132,7 @@ def test_the_builder_names_the_file_on_a_bad_architecture_or_bad_parameters():
 
 def test_rl_policy_uses_the_gee_builder():
     from rl import policy
-    assert policy._build_ac is gee.build_actor_critic
+    assert policy.build_actor_critic is gee.build_actor_critic
 
 
 # ----------------------------------------------------------------------------

@@ -22,7 +22,7 @@ in ``nn.Sequential`` of alternating Linear and ELU modules. The upstream
 gradient ``dout`` is what the port feeds to its backward (e.g.
 ``torch.autograd.backward(outputs, douts)``); ``grads`` are what it must get.
 Entity values are drawn with gaps so no max-pool tie occurs (ties split the
-gradient evenly, like ``torch.amax``; see gee/network.py).
+gradient evenly, like ``torch.amax``; see gee/layers.py).
 """
 
 from __future__ import annotations
