@@ -33,3 +33,27 @@ multientity compare-runs \
   "all four (potential, terminal, normalisation, scaling)=reports/navigation/learner/gee_fixed_s0,reports/navigation/learner/gee_fixed_s1" \
   "before this change: seed 0 (code of 01de6db)=reports/navigation/gee_validation.csv" \
   --out reports/navigation/learner/recipes.md
+
+# ---- second round: today's recipe to 5 M agent-steps, and the offset reward ----
+# paper_s1 / paper_s2 above were continued to 2000 iterations (about 5 M agent-steps) with
+#   multientity train navigation --out runs/l11/paper_sN --resume --iterations 2000
+# They were resumed at iterations 400 (s1, s2), 1140 (s1) and 660 (s2); for a few minutes around
+# iterations 1080-1140 (s1) and 600-660 (s2) a second, duplicate resume ran on the same folder
+# and its lines are interleaved in train.log; it was killed and the run resumed from the
+# surviving process's checkpoint, so progress.csv holds one consistent history. Validation was
+# off between iterations 400 and 1140 (s1) / 660 (s2) because the first resume did not pass
+# --validate-every (a resume now keeps the run's validation settings).
+# The offset reward (sim/navigation.py reward_form="offset") and other probes, seed 1; each was
+# stopped by hand once it was clearly behind the table's reward at the same iteration:
+$BASE --iterations 2000 --validate-every 100 --reward-form offset --no-bootstrap-time-outs --seed 1 --out runs/l11/offset_s1  # stopped at ~100
+$BASE --iterations 2000 --validate-every 100 --reward-form offset --no-bootstrap-time-outs --seed 2 --out runs/l11/offset_s2  # stopped at ~100
+$BASE --iterations 2000 --validate-every 100 --reward-form offset --no-bootstrap-time-outs --scale-rewards --seed 1 --out runs/l11/offscale_s1  # stopped at ~620
+$BASE --iterations 2000 --reward-form paper --reward-scale termination=40 --seed 1 --out runs/l11/term40_s1  # stopped at ~230
+$BASE --iterations 2000 --reward-form offset --no-bootstrap-time-outs --value-loss-coef 0.002 --seed 1 --out runs/l11/offvc_s1  # stopped at ~150
+$BASE --iterations 2000 --reward-form offset --no-bootstrap-time-outs --no-use-clipped-value-loss --seed 1 --out runs/l11/offnoclip_s1  # stopped at ~250
+$BASE --iterations 2000 --reward-form offset --no-bootstrap-time-outs --no-use-clipped-value-loss --scale-rewards --seed 1 --out runs/l11/offns_s1  # stopped at ~170
+# (logs copied to reports/navigation/learner/<name>/ as above; offset_s1/s2 were moved to runs/l11/dead/ first)
+L=reports/navigation/learner
+multientity compare-runs "table's reward, bootstrapped time-outs (today), 5 M agent-steps=$L/paper_s1,$L/paper_s2" \
+  "offset reward, terminal time-outs, reward scaling=$L/offscale_s1" "offset reward, terminal, no value clipping=$L/offnoclip_s1" \
+  "table's reward, termination x4=$L/term40_s1" --out $L/long_runs.md
