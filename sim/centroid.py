@@ -366,7 +366,7 @@ class CentroidEnv:
             if not self._snaps:
                 raise ValueError("nothing recorded: create the env with record=True")
             return save_gif(self.world, self._snaps, path, self.goal[None, :], None,
-                            fps=int(round(1 / self.dt)), title="centroid")
+                            fps=int(round(1 / self.dt)), title="centroid", marks="centroid")
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 6))
         draw(self.world, ax, goals=self.goal[None, :])
