@@ -39,7 +39,22 @@ import gee
 from gee import GlobalEntityEncoder, gradcheck, rel_error
 
 rng = np.random.default_rng(0)
-OUT_DIR = tempfile.mkdtemp(prefix="nb01_") if os.environ.get("MULTIENTITY_CI") else "."
+CI = bool(os.environ.get("MULTIENTITY_CI"))
+OUT_DIR = tempfile.mkdtemp(prefix="nb01_") if CI else os.path.join("runs", "nb01")
+os.makedirs(OUT_DIR, exist_ok=True)
+print("figures go to", OUT_DIR)
+
+
+def check(name, got, want, tol=1e-7):
+    """Raise AssertionError naming `name` unless `got` has the shape of `want`
+    and their relative error (gee.rel_error) is at most `tol`."""
+    got, want = np.asarray(got, dtype=np.float64), np.asarray(want, dtype=np.float64)
+    if got.shape != want.shape:
+        raise AssertionError(f"{name}: shape {got.shape}, expected {want.shape}")
+    err = rel_error(got, want)
+    print(f"  {name}: relative error {err:.1e}")
+    if not err <= tol:                    # also catches NaN
+        raise AssertionError(f"{name}: relative error {err:.1e} > {tol:.0e}")
 
 # %% [markdown]
 # ## 1. Why the encoder is permutation invariant
@@ -112,12 +127,10 @@ def check_linear_backward(fn):
     x, W, b = r.standard_normal((5, 4)), r.standard_normal((3, 4)), r.standard_normal(3)
     dy = r.standard_normal((5, 3))
     dx, dW, db = fn(dy, x, W)
-    errs = {"dx": rel_error(dx, gradcheck(lambda x_: linear_forward(x_, W, b), x, dy)),
-            "dW": rel_error(dW, gradcheck(lambda W_: linear_forward(x, W_, b), W, dy)),
-            "db": rel_error(db, gradcheck(lambda b_: linear_forward(x, W, b_), b, dy))}
-    for k, e in errs.items():
-        print(f"  {k}: relative error {e:.1e}")
-        assert e < 1e-7, f"{k} is wrong (relative error {e:.1e})"
+    what = "exercise 1 (linear_backward): {} vs finite differences"
+    check(what.format("dx"), dx, gradcheck(lambda x_: linear_forward(x_, W, b), x, dy))
+    check(what.format("dW"), dW, gradcheck(lambda W_: linear_forward(x, W_, b), W, dy))
+    check(what.format("db"), db, gradcheck(lambda b_: linear_forward(x, W, b_), b, dy))
     print("linear_backward: correct")
 
 
@@ -171,27 +184,53 @@ def maxpool_backward(dg, h, mask, g):
     return dh
 
 
+# %% [markdown]
+# The check runs your pool on data made to catch the usual mistakes: a
+# padded entity whose values exceed every real one (a forward or backward
+# that forgets the mask picks it), a padded entity that *ties* the real
+# maximum (a backward that forgets the mask gives it a share), two real
+# entities that tie (the share must be even), and an empty row. It compares
+# with the reference `gee.MaskedMaxPool`, and on tie-free data with finite
+# differences.
+
 # %%
-def check_maxpool(fwd, bwd):
+def maxpool_check_data():
+    """h (4, 5, 3), mask (4, 5): row 0 empty; row 1 has a padded entity above
+    every real one; in row 2 a padded entity ties the real max of channel 0
+    and two real entities tie in channel 1; row 3 is all real."""
     r = np.random.default_rng(2)
-    h = r.standard_normal((4, 6, 3))            # continuous values: no ties
-    mask = r.random((4, 6)) < 0.7
-    mask[0] = False                              # one empty row
-    mask[1, 0] = True
-    dg = r.standard_normal((4, 3))
-    g = fwd(h, mask)
+    h = r.standard_normal((4, 5, 3))
+    mask = np.array([[0, 0, 0, 0, 0],
+                     [1, 1, 0, 1, 0],
+                     [1, 1, 1, 0, 0],
+                     [1, 1, 1, 1, 1]], dtype=bool)
+    h[1, 2] = h[1, 4] = h[1].max() + 5.0               # padding that beats every real entity
+    h[2, 3, 0] = h[2, :3, 0].max()                     # padding that ties the real max
+    h[2, 0, 1] = h[2, 2, 1] = h[2, :3, 1].max() + 1.0  # two real entities tie
+    return h, mask
+
+
+def check_maxpool(fwd, bwd):
+    what = "exercise 2 ({}): {}"
+    h, mask = maxpool_check_data()
+    dg = np.random.default_rng(3).standard_normal((4, 3))
     ref = gee.MaskedMaxPool()
-    assert np.array_equal(g, ref.forward(h, mask)), "forward differs from gee.MaskedMaxPool"
+    g = fwd(h, mask)
+    check(what.format("maxpool_forward", "g vs gee.MaskedMaxPool (padding above the real values, an empty row)"),
+          g, ref.forward(h, mask), tol=0)
     dh = bwd(dg, h, mask, g)
-    e = rel_error(dh, gradcheck(lambda h_: fwd(h_, mask), h, dg))
-    print(f"  finite-difference relative error {e:.1e}")
-    assert e < 1e-7, "backward disagrees with finite differences"
-    assert np.all(dh[~mask] == 0), "masked entities must get no gradient"
-    # a tie: entities 0 and 1 share the max of channel 0
-    ht = np.array([[[2.0], [2.0], [1.0]]])
-    mt = np.ones((1, 3), bool)
-    dt = bwd(np.array([[4.0]]), ht, mt, fwd(ht, mt))
-    assert np.array_equal(dt[0, :, 0], [2.0, 2.0, 0.0]), f"tie split should be [2, 2, 0], got {dt[0, :, 0]}"
+    dh_ref = ref.backward(dg)
+    check(what.format("maxpool_backward", "dh of the padded entities (must be 0, one ties the real max)"),
+          np.where(mask[:, :, None], 0.0, dh), np.zeros_like(h), tol=0)
+    check(what.format("maxpool_backward", "dh at a tie of two real entities (split evenly)"),
+          dh[2, :, 1], dh_ref[2, :, 1], tol=1e-12)
+    check(what.format("maxpool_backward", "dh vs gee.MaskedMaxPool"), dh, dh_ref, tol=1e-12)
+    # tie-free data: the max is differentiable there, so finite differences apply
+    r = np.random.default_rng(4)
+    h2, mask2, dg2 = r.standard_normal((3, 6, 2)), r.random((3, 6)) < 0.6, r.standard_normal((3, 2))
+    mask2[:, 0] = True
+    check(what.format("maxpool_backward", "dh vs finite differences"),
+          bwd(dg2, h2, mask2, fwd(h2, mask2)), gradcheck(lambda h_: fwd(h_, mask2), h2, dg2))
     print("maxpool forward/backward: correct")
 
 
@@ -251,6 +290,8 @@ ax[1].bar(range(6), sal, color="tab:orange")
 ax[1].set(xlabel="entity", ylabel="||dg/dx_k||", title="saliency")
 fig.tight_layout()
 fig.savefig(os.path.join(OUT_DIR, "01_gee_winners.png"), dpi=80)
+plt.close(fig)
 print("channels won per entity:", np.bincount(winner, minlength=6))
 print("saliency per entity:    ", np.round(sal, 3))
-assert np.all((np.bincount(winner, minlength=6) == 0) == (sal == 0))
+if not np.all((np.bincount(winner, minlength=6) == 0) == (sal == 0)):
+    raise AssertionError("an entity that wins no channel must have zero saliency (and only such an entity)")

@@ -48,10 +48,15 @@ rng = np.random.default_rng(0)
 
 
 def check(name, got, want, tol):
-    """Relative error with an absolute floor of 1; raise if above tol."""
-    err = float(np.max(np.abs(np.asarray(got) - want) / np.maximum(1.0, np.abs(want))))
-    print(f"{name:40s} error {err:.2e}  (tolerance {tol:.0e})")
-    assert err <= tol, f"{name}: error {err:.2e} > {tol:.0e}"
+    """Raise AssertionError naming `name` unless `got` has the shape of `want`
+    and their error (relative, with an absolute floor of 1) is at most tol."""
+    got, want = np.asarray(got, dtype=np.float64), np.asarray(want, dtype=np.float64)
+    if got.shape != want.shape:
+        raise AssertionError(f"{name}: shape {got.shape}, expected {want.shape}")
+    err = float(np.max(np.abs(got - want) / np.maximum(1.0, np.abs(want)), initial=0.0))
+    print(f"{name:62s} error {err:.2e}  (tolerance {tol:.0e})")
+    if not err <= tol:                    # also catches NaN
+        raise AssertionError(f"{name}: error {err:.2e} > {tol:.0e}")
 
 
 # %% [markdown]
@@ -98,13 +103,13 @@ def my_log_prob_grad(x, a, b):
 a = 1 + 5 * rng.random(50)
 b = 1 + 5 * rng.random(50)
 x = rng.random(50)
-check("log p vs scipy.stats.beta.logpdf", my_log_prob(x, a, b), st.beta.logpdf(x, a, b), 1e-10)
+check("exercise 1: log p vs scipy.stats.beta.logpdf", my_log_prob(x, a, b), st.beta.logpdf(x, a, b), 1e-10)
 ga, gb = my_log_prob_grad(x, a, b)
 ra, rb = beta.log_prob_grad(x, a, b)
-check("d log p / d alpha vs rl.beta", ga, ra, 1e-12)
-check("d log p / d beta  vs rl.beta", gb, rb, 1e-12)
+check("exercise 1: d log p / d alpha vs rl.beta", ga, ra, 1e-12)
+check("exercise 1: d log p / d beta vs rl.beta", gb, rb, 1e-12)
 h = 1e-6
-check("d log p / d alpha vs finite differences", ga,
+check("exercise 1: d log p / d alpha vs finite differences", ga,
       (my_log_prob(x, a + h, b) - my_log_prob(x, a - h, b)) / (2 * h), 1e-7)
 
 # %% [markdown]
@@ -118,7 +123,7 @@ low, high = np.array([-2.0, -1.0, -1.5]), np.array([2.0, 1.0, 1.5])
 a3, b3, x3 = np.array([2.0, 3.0, 1.5]), np.array([2.0, 1.5, 4.0]), np.array([0.3, 0.6, 0.1])
 u3 = beta.scale(x3, low, high)
 print("body-frame command u =", u3, "(m/s, m/s, rad/s)")
-check("scaled log-density vs scipy loc/scale", beta.log_prob_scaled(u3, a3, b3, low, high),
+check("rl.beta: scaled log-density vs scipy loc/scale", beta.log_prob_scaled(u3, a3, b3, low, high),
       st.beta.logpdf(u3, a3, b3, loc=low, scale=high - low), 1e-10)
 
 # %% [markdown]
@@ -144,10 +149,10 @@ def my_entropy_grad(a, b):
     # END SOLUTION
 
 
-check("H vs scipy.stats.beta.entropy", beta.entropy(a, b), st.beta.entropy(a, b), 1e-10)
+check("rl.beta: H vs scipy.stats.beta.entropy", beta.entropy(a, b), st.beta.entropy(a, b), 1e-10)
 ha, hb = my_entropy_grad(a, b)
-check("dH/d alpha vs rl.beta", ha, beta.entropy_grad(a, b)[0], 1e-12)
-check("dH/d beta  vs finite differences", hb,
+check("exercise 2: dH/d alpha vs rl.beta", ha, beta.entropy_grad(a, b)[0], 1e-12)
+check("exercise 2: dH/d beta vs finite differences", hb,
       (beta.entropy(a, b + h) - beta.entropy(a, b - h)) / (2 * h), 1e-7)
 
 # %% [markdown]
@@ -160,7 +165,7 @@ import scipy.integrate  # noqa: E402
 
 p_, q_ = st.beta(2.0, 3.0), st.beta(2.5, 2.5)
 kl_num, _ = scipy.integrate.quad(lambda t: p_.pdf(t) * (p_.logpdf(t) - q_.logpdf(t)), 0, 1, epsabs=1e-13)
-check("KL closed form vs quadrature", beta.kl(2.0, 3.0, 2.5, 2.5), kl_num, 1e-9)
+check("rl.beta: KL closed form vs quadrature", beta.kl(2.0, 3.0, 2.5, 2.5), kl_num, 1e-9)
 
 # %% [markdown]
 # ## 3. The clipped surrogate and its gradient
@@ -206,8 +211,8 @@ _, ref_grads, stats = ppo_loss(aa, bb, np.zeros(B), batch, cfg)
 ratio = np.exp(beta.log_prob(xx, aa, bb).sum(axis=1) - old_logp)
 print(f"clip fraction of this batch: {stats['clip_fraction']:.2f}")
 dlogp = my_surrogate_grad(ratio, batch["advantages"], cfg.clip_param)
-check("d surrogate / d alpha vs rl.ppo.ppo_loss", dlogp[:, None] * beta.log_prob_grad(xx, aa, bb)[0],
-      ref_grads["alpha"], 1e-12)
+check("exercise 3: d surrogate / d alpha (yours * d log p / d alpha) vs rl.ppo",
+      dlogp[:, None] * beta.log_prob_grad(xx, aa, bb)[0], ref_grads["alpha"], 1e-12)
 
 # %% [markdown]
 # The whole chain — loss → $(\alpha, \beta, V)$ → softplus → policy and
@@ -257,8 +262,8 @@ final_v = rng.normal(size=(T, N))
 rew_b = np.stack([bootstrap_time_outs(rew[t], truncated[t], terminated[t], final_v[t], 0.99) for t in range(T)])
 mine = my_gae(rew_b, val, (terminated | truncated).astype(float), val[-1] * 0.5, 0.99, 0.95)
 ref = gae(rew_b, val, terminated | truncated, val[-1] * 0.5, 0.99, 0.95)
-check("GAE advantages vs rl.ppo.gae", mine[0], ref[0], 1e-12)
-check("GAE returns vs rl.ppo.gae", mine[1], ref[1], 1e-12)
+check("exercise 4: GAE advantages vs rl.ppo.gae", mine[0], ref[0], 1e-12)
+check("exercise 4: GAE returns vs rl.ppo.gae", mine[1], ref[1], 1e-12)
 
 # %% [markdown]
 # ## 5. Training a shared policy on a multi-robot task
@@ -281,7 +286,8 @@ result = evaluate(policy, PointMassVecEnv(n_envs=100, seed=999), deterministic=T
 print(f"deterministic policy on 100 unseen episodes: success {result['success_rate']:.0%}, "
       f"mean length {result['length_mean']:.1f} decisions")
 print("learning curves:", summary["png"])
-assert result["success_rate"] >= 0.5, "the policy should have learned the task by now"
+if not result["success_rate"] >= 0.5:
+    raise AssertionError(f"training: success {result['success_rate']:.0%} < 50 %, the policy should have learned the task by now")
 
 # %% [markdown]
 # Things to try: set `entropy_coef=0` or `schedule="fixed"` in `PPOConfig`

@@ -38,8 +38,16 @@ from sim.render import draw
 from sim.world import CMD_HIGH, World, world_to_body
 
 CI = os.environ.get("MULTIENTITY_CI") == "1"
-OUT = tempfile.mkdtemp(prefix="multientity_nb03_")
+OUT = tempfile.mkdtemp(prefix="multientity_nb03_") if CI else os.path.join("runs", "nb03")
+os.makedirs(OUT, exist_ok=True)
 print("figures and GIFs go to", OUT)
+
+
+def check(name, got, want, atol=1e-12):
+    """Raise AssertionError naming `name` unless `got` has the shape of `want`
+    and matches it within atol."""
+    np.testing.assert_allclose(np.asarray(got, dtype=float), np.asarray(want, dtype=float),
+                               rtol=0, atol=atol, err_msg=name)
 
 # %% [markdown]
 # ## 1. The robot abstraction
@@ -64,7 +72,8 @@ for _ in range(40):                       # 0.8 s of 0.02 s physics steps
     speeds.append([vb[0], vb[1], w.robot_omega[0]])
 speeds = np.array(speeds)
 print("body-frame velocity after 0.8 s:", speeds[-1].round(4), " bounds:", CMD_HIGH)
-assert np.all(np.abs(speeds) <= CMD_HIGH + 1e-3)
+if not np.all(np.abs(speeds) <= CMD_HIGH + 1e-3):
+    raise AssertionError(f"the robot exceeded its velocity bounds {CMD_HIGH}: {np.abs(speeds).max(axis=0)}")
 
 # %% [markdown]
 # ## 2. Exercise — the body frame
@@ -88,17 +97,22 @@ def to_body(vec_w, yaw):
     # END SOLUTION
 
 
-# Check 1: against the library, on random vectors and headings.
+# Check 1: against the library, on random vectors and headings (and one batch axis more).
 rng = np.random.default_rng(0)
 v, th = rng.normal(size=(100, 2)), rng.uniform(-np.pi, np.pi, 100)
-assert np.allclose(to_body(v, th), world_to_body(v, th), atol=1e-14)
+check("exercise (to_body): body-frame vectors vs sim.world.world_to_body", to_body(v, th), world_to_body(v, th))
+check("exercise (to_body): a (4, 25, 2) batch vs sim.world.world_to_body",
+      to_body(v.reshape(4, 25, 2), th.reshape(4, 25)), world_to_body(v, th).reshape(4, 25, 2))
 # Check 2: a neighbour 3 m north of a robot facing north is straight ahead (+x) ...
 env = sim.make("navigation", n_robots=2, n_goals=1, seed=0)
 obs = env.reset_to([[0.0, 0.0], [0.0, 3.0]], [np.pi / 2, 0.0], [[-5.0, 0.0]])
 rel = to_body(env.world.robot_pos[1] - env.world.robot_pos[0], env.world.robot_yaw[0])
-assert np.allclose(rel, [3.0, 0.0]) and np.allclose(obs["neighbors"][0, 0, :2], rel)
+check("exercise (to_body): a neighbour 3 m north of a robot facing north is 3 m ahead (+x)",
+      rel, [3.0, 0.0], atol=1e-6)
+check("exercise (to_body): the same neighbour vs obs['neighbors']", obs["neighbors"][0, 0, :2], rel, atol=1e-6)
 # ... and a goal 5 m west of it is on its left (+y).
-assert np.allclose(obs["goals"][0, 0, :2], [0.0, 5.0])
+check("observation: a goal 5 m west of a robot facing north is 5 m to its left (+y)",
+      obs["goals"][0, 0, :2], [0.0, 5.0], atol=1e-6)
 print("body-frame transform: correct")
 
 # %% [markdown]

@@ -37,17 +37,31 @@ import tempfile
 
 import numpy as np
 
+import multientity
 import sim
 from multientity.evaluation import make_agent, run_episodes, summarize, wilson_interval
 from rl import PPOConfig, load_policy, train
 
 CI = bool(os.environ.get("MULTIENTITY_CI"))
-ROOT = pathlib.Path.cwd().resolve()
-while not (ROOT / "checkpoints").is_dir() and ROOT != ROOT.parent:
-    ROOT = ROOT.parent
-OUT_DIR = pathlib.Path(tempfile.mkdtemp(prefix="nb04_") if CI else "runs/nb04")
+# The shipped checkpoints and training logs live in the source checkout, next
+# to the package (an editable install: pip install -e .), wherever the
+# notebook runs from.
+ROOT = pathlib.Path(multientity.__file__).resolve().parents[1]
 GEE_CKPT = ROOT / "checkpoints" / "navigation_gee.npz"
 CAT_CKPT = ROOT / "checkpoints" / "navigation_concat.npz"
+for needed in (GEE_CKPT, CAT_CKPT, ROOT / "reports" / "navigation"):
+    if not needed.exists():
+        raise FileNotFoundError(
+            f"{needed} not found: this notebook needs the shipped checkpoints/ and reports/ of a source "
+            f"checkout, installed with pip install -e . (multientity is imported from {ROOT})")
+OUT_DIR = pathlib.Path(tempfile.mkdtemp(prefix="nb04_") if CI else "runs/nb04")
+print("outputs go to", OUT_DIR)
+
+
+def check(name, ok, detail=""):
+    """Raise AssertionError naming `name` (and `detail`) unless `ok`."""
+    if not ok:
+        raise AssertionError(f"{name}{': ' + detail if detail else ''}")
 
 # %% [markdown]
 # ## 1. A short live training run
@@ -157,22 +171,37 @@ def permute_category(obs, category, perm):
 
 # %%
 def check_permutation(fn):
+    what = "exercise 1 (permute_category): "
     env = sim.make("navigation", n_robots=3, n_goals=4, terrain="open",
                    **{k: v for k, v in gee_policy.spec["extra"]["env_options"].items()
                       if k not in ("n_robots", "n_goals", "terrain")})
     obs = env.reset(seed=5)
-    before = {k: v.copy() for k, v in obs.items()}
     perm = np.array([2, 0, 3, 1])
+    # the structure, on a copy whose last goal is padding (so the mask is not all True)
+    padded = {k: v.copy() for k, v in obs.items()}
+    padded["goals"][:, 3] = 0.0
+    padded["goals_mask"][:, 3] = False
+    before = {k: v.copy() for k, v in padded.items()}
+    pobs = fn(padded, "goals", perm)
+    check(what + "returns a new dict", pobs is not padded)
+    check(what + "the keys of obs", sorted(pobs) == sorted(before), f"got {sorted(pobs)}")
+    check(what + "obs['goals'] reordered by perm for every robot",
+          np.array_equal(pobs["goals"], before["goals"][:, perm]))
+    check(what + "obs['goals_mask'] reordered with its entities",
+          np.array_equal(pobs["goals_mask"], before["goals_mask"][:, perm]),
+          f"got {pobs['goals_mask'][0].tolist()}, expected {before['goals_mask'][0, perm].tolist()}")
+    check(what + "the other categories untouched", all(np.array_equal(pobs[k], before[k])
+                                                    for k in before if not k.startswith("goals")))
+    check(what + "the input obs must not be modified",
+          all(np.array_equal(padded[k], before[k]) for k in before))
+    # what the policies make of it, on the real observation
     pobs = fn(obs, "goals", perm)
-    assert pobs is not obs and np.array_equal(pobs["goals"][:, 0], obs["goals"][:, 2]), "entities not reordered"
-    assert np.array_equal(pobs["goals_mask"], obs["goals_mask"][:, perm]), "the mask must move with its entities"
-    assert all(np.array_equal(obs[k], before[k]) for k in obs), "the original obs was modified"
     a, b = gee_policy.act(obs), gee_policy.act(pobs)
     c, d = cat_policy.act(obs), cat_policy.act(pobs)
     print("GEE    action change under a goal permutation:", np.abs(a - b).max())
     print("concat action change under a goal permutation:", np.abs(c - d).max())
-    assert np.array_equal(a, b), "the GEE policy must be exactly order invariant"
-    assert np.abs(c - d).max() > 1e-6, "the concatenation policy should notice the order"
+    check("the GEE policy must be exactly order invariant", np.array_equal(a, b))
+    check("the concatenation policy should notice the order", np.abs(c - d).max() > 1e-6)
     print("permute_category: correct")
 
 
@@ -207,8 +236,9 @@ def wilson(successes, n, z=1.96):
 def check_wilson(fn):
     for s, n in ((0, 10), (10, 10), (193, 200), (50, 100), (1, 3)):
         got, want = fn(s, n), wilson_interval(s, n)
-        assert np.allclose(got, want, atol=1e-12), f"wilson({s}, {n}) = {got}, expected {want}"
-    assert fn(0, 10)[1] > 0.2, "at 0 successes of 10 the upper end is well above 0"
+        check(f"exercise 2 (wilson): (low, high) of wilson({s}, {n}) vs multientity.evaluation.wilson_interval",
+              np.shape(got) == (2,) and np.allclose(got, want, rtol=0, atol=1e-12),
+              f"got {got}, expected {want}")
     print("wilson: correct")
 
 

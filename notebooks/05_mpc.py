@@ -51,8 +51,16 @@ from mpc.closed_loop import run_closed_loop, spawn
 from mpc.condensed import Problem
 
 CI = os.environ.get("MULTIENTITY_CI") == "1"
-OUT = tempfile.mkdtemp(prefix="multientity_nb05_") if CI else "."
+OUT = tempfile.mkdtemp(prefix="multientity_nb05_") if CI else os.path.join("runs", "nb05")
+os.makedirs(OUT, exist_ok=True)
 rng = np.random.default_rng(0)
+
+
+def check(name, got, want, atol=1e-12):
+    """Raise AssertionError naming `name` unless `got` has the shape of `want`
+    and matches it within atol."""
+    np.testing.assert_allclose(np.asarray(got, dtype=float), np.asarray(want, dtype=float),
+                               rtol=0, atol=atol, err_msg=name)
 
 # %% [markdown]
 # ## 1. Condensing: positions are linear in the inputs
@@ -98,12 +106,16 @@ xs = [x0]
 for k in range(N):
     xs.append(step(xs[-1], deltas[k][None] / dt, dt))
 xs = np.concatenate(xs[1:])                                   # (N, 6)
+check("exercise 1: Mv, shape (N, N)", np.shape(Mv), (N, N), atol=0)
+check("exercise 1: Mp, shape (N, N)", np.shape(Mp), (N, N), atol=0)
 q_pred = x0[0, :3] + dt * np.arange(1, N + 1)[:, None] * x0[0, 3:] + Mp @ deltas
 v_pred = x0[0, 3:] + Mv @ deltas
-assert np.allclose(q_pred, xs[:, :3], atol=1e-12) and np.allclose(v_pred, xs[:, 3:], atol=1e-12)
+check("exercise 1: Mv (velocities v0 + Mv d vs the Euler rollout)", v_pred, xs[:, 3:])
+check("exercise 1: Mp (positions q0 + dt k v0 + Mp d vs the Euler rollout)", q_pred, xs[:, :3])
 # check 2: the package's matrices
 Mv_ref, Mp_ref = prediction_matrices(N, dt)
-assert np.allclose(Mv, Mv_ref) and np.allclose(Mp, Mp_ref)
+check("exercise 1: Mv vs mpc.prediction_matrices", Mv, Mv_ref)
+check("exercise 1: Mp vs mpc.prediction_matrices", Mp, Mp_ref)
 print("condensed prediction matches the Euler rollout: max error",
       float(np.abs(q_pred - xs[:, :3]).max()))
 T = block_matrix(N, (1, 2, 3, 4, 5, 7, 8))
@@ -185,7 +197,9 @@ h = 1e-6
 J_fd = np.stack([(rows(z + h * e) - rows(z - h * e)) / (2 * h) for e in np.eye(z.size)], 1)
 err = rel_error(J, J_fd)
 print(f"collision-row Jacobian vs centred differences: rel. error {err:.2e}")
-assert err < 1e-6
+if not err < 1e-6:
+    raise AssertionError(f"exercise 2: J, the collision-row Jacobian of pair (0, 2) vs centred differences: "
+                         f"relative error {err:.2e} >= 1e-6")
 # the package's stacked Jacobian holds the same rows (pair (0, 2) is the second of (0,1), (0,2), (1,2));
 # `Problem` (mpc/condensed.py) lists the data of one solve, with shapes and units
 p = Problem(goal=np.zeros(2), q0=states[:, :2], v0=states[:, 3:5], q_ref=states[:, :3], pairs=ctrl.pairs_all,
@@ -193,7 +207,7 @@ p = Problem(goal=np.zeros(2), q0=states[:, :2], v0=states[:, 3:5], q_ref=states[
 sel = ctrl._select_rows(z, p, np.inf)
 g_all, J_all = ctrl._constraints(z, p, sel, jac=True)
 mine = (sel["cp"] == 1)
-assert np.allclose(J_all[len(sel["vr"]):][mine], J, atol=1e-12)
+check("exercise 2: J vs the rows of CentroidMPC's stacked constraint Jacobian", J_all[len(sel["vr"]):][mine], J)
 print("matches rows of CentroidMPC's stacked constraint Jacobian", J_all.shape)
 
 # %% [markdown]
@@ -222,7 +236,10 @@ print(f"min pairwise distance {log['min_distance'].min():.4f} m (bound 1.6 m); "
       f"max |body velocity| {np.abs(log['body_velocity']).max(axis=(0, 1)).round(4)} (bounds [2, 1, 1.5])")
 print(f"median SLSQP iterations per step {np.median(log['iterations']):.0f}; statuses "
       f"{ {s: log['status'].count(s) for s in set(log['status'])} }")
-assert log["min_distance"].min() >= 1.59 and np.all(np.abs(log["body_velocity"]) <= np.array([2, 1, 1.5]) + 1e-6)
+if not log["min_distance"].min() >= 1.59:
+    raise AssertionError(f"closed loop: min pairwise distance {log['min_distance'].min():.4f} m < 1.59 m")
+if not np.all(np.abs(log["body_velocity"]) <= np.array([2, 1, 1.5]) + 1e-6):
+    raise AssertionError("closed loop: a body-frame velocity exceeds its bound [2, 1, 1.5]")
 
 # %%
 xs = log["states"]

@@ -38,6 +38,13 @@ from comms import HubClient, HubServer, HubUnavailable, hub_pb2, hub_pb2_grpc
 from gee import GlobalEntityEncoder
 
 CI = os.environ.get("MULTIENTITY_CI") == "1"
+DEADLINE_S = 10.0 if CI else 1.0      # per call; CI machines may be busy
+
+
+def check(name, ok, detail=""):
+    """Raise AssertionError naming `name` (and `detail`) unless `ok`."""
+    if not ok:
+        raise AssertionError(f"{name}{': ' + detail if detail else ''}")
 
 # %% [markdown]
 # ## 1. A hub and three robots
@@ -61,7 +68,7 @@ world_states = {                      # robot id -> [x, y, yaw, vx, vy], world f
     2: np.array([2.0, 1.0, np.pi / 2, 0.0, 0.5]),
     3: np.array([-1.0, 3.0, np.pi, -0.5, 0.0]),
 }
-robots = {rid: HubClient(address, robot_id=rid) for rid in world_states}
+robots = {rid: HubClient(address, robot_id=rid, deadline_s=DEADLINE_S) for rid in world_states}
 for rid, client in robots.items():
     client.publish(world_states[rid])
 for rid, client in robots.items():
@@ -136,29 +143,38 @@ def neighbours_to_entities(ego_state, fetched, max_neighbours):
 # in the ego's frame; one at (0, 2) is 1 m to the **left**.
 
 # %%
+what = "exercise (neighbours_to_entities): "
 ego = np.array([1.0, 2.0, np.pi / 2, 0.0, 0.0])
 fake = {8: (np.array([0.0, 2.0, np.pi / 2, 0.0, 0.0]), 0.0),
         4: (np.array([1.0, 3.0, np.pi, 0.0, 1.0]), 0.0)}
 x, mask, ids = neighbours_to_entities(ego, fake, max_neighbours=4)
-assert x.shape == (4, ENTITY_DIM) and mask.shape == (4,) and mask.dtype == bool
-assert ids == [4, 8] and mask.tolist() == [True, True, False, False]
-np.testing.assert_allclose(x[0], [1.0, 0.0, 0.0, 1.0, 1.0, 0.0], atol=1e-12)   # ahead, moving forward
-np.testing.assert_allclose(x[1], [0.0, 1.0, 1.0, 0.0, 0.0, 0.0], atol=1e-12)   # to the left
-assert not x[2:].any(), "padding rows must be zero"
+check(what + "x has shape (4, 6)", np.shape(x) == (4, ENTITY_DIM), f"got {np.shape(x)}")
+check(what + "mask has shape (4,) and dtype bool", np.shape(mask) == (4,) and np.asarray(mask).dtype == bool,
+      f"got {np.shape(mask)} {np.asarray(mask).dtype}")
+check(what + "ids in increasing robot id", ids == [4, 8], f"got {ids}")
+check(what + "mask", mask.tolist() == [True, True, False, False], f"got {mask.tolist()}")
+np.testing.assert_allclose(x[0], [1.0, 0.0, 0.0, 1.0, 1.0, 0.0], atol=1e-12,
+                           err_msg=what + "x[0], robot 4: 1 m ahead, turned +90 deg, moving forward")
+np.testing.assert_allclose(x[1], [0.0, 1.0, 1.0, 0.0, 0.0, 0.0], atol=1e-12,
+                           err_msg=what + "x[1], robot 8: 1 m to the left, same heading, standing")
+check(what + "x[2:], the padding rows, must be zero", not x[2:].any())
 x0, mask0, ids0 = neighbours_to_entities(ego, {}, max_neighbours=3)            # alone: legal
-assert x0.shape == (3, ENTITY_DIM) and not mask0.any() and ids0 == []
+check(what + "no neighbours gives x (3, 6) of zeros, an all-False mask and no ids",
+      x0.shape == (3, ENTITY_DIM) and not x0.any() and not mask0.any() and ids0 == [])
 try:
     neighbours_to_entities(ego, fake, max_neighbours=1)
-    raise AssertionError("more neighbours than rows must raise")
+    raise AssertionError(what + "more neighbours than rows must raise ValueError")
 except ValueError as err:
-    assert "max_neighbours" in str(err)
+    check(what + "the ValueError for too many neighbours names max_neighbours", "max_neighbours" in str(err),
+          f"got {err!r}")
 # Distances and relative speeds do not depend on the world frame: rotate and
 # shift the whole scene and the body-frame rows stay the same.
 a, t = 0.7, np.array([5.0, -3.0])
 ra = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
 move = lambda s: np.r_[ra @ s[:2] + t, s[2] + a, ra @ s[3:5]]  # noqa: E731
 x_moved, _, _ = neighbours_to_entities(move(ego), {k: (move(v[0]), 0.0) for k, v in fake.items()}, 4)
-np.testing.assert_allclose(x_moved, x, atol=1e-12)
+np.testing.assert_allclose(x_moved, x, atol=1e-12,
+                           err_msg=what + "x of the rotated and shifted scene (must equal x)")
 print("neighbours_to_entities: all checks passed")
 
 # %% [markdown]
@@ -210,8 +226,10 @@ for t, ids, n in log:
 t_gone = next(t for t, ids, _ in log if t > t_vanish and 3 not in ids)
 print(f"robot 3 last published at {last_publish[3]:.2f} s and was gone from robot 1's set "
       f"{t_gone - last_publish[3]:.2f} s later (hub time-out {server.timeout_s} s, loop period {period} s)")
-assert 3 not in log[-1][1] and 2 not in log[-1][1] and log[-1][2] == 0
-assert server.timeout_s - 0.01 <= t_gone - last_publish[3] <= server.timeout_s + 0.2
+check("hub: robot 1 ends up alone", 3 not in log[-1][1] and 2 not in log[-1][1] and log[-1][2] == 0,
+      f"it sees {log[-1][1]}")
+check("hub: robot 3 expires after the time-out", server.timeout_s - 0.01 <= t_gone - last_publish[3]
+      <= server.timeout_s + 0.2, f"{t_gone - last_publish[3]:.2f} s after its last publish")
 
 # %% [markdown]
 # Robot 1 is alone now: its neighbour mask is all False, which the GEE
@@ -236,7 +254,7 @@ except ValueError as err:
     print("client:", err)
 
 stub = hub_pb2_grpc.HubStub(grpc.insecure_channel(address))
-robot4 = HubClient(address, robot_id=4)
+robot4 = HubClient(address, robot_id=4, deadline_s=DEADLINE_S)
 robot4.publish(np.zeros(5))
 for label, request in [
         ("robot 4 writing with robot 1's token",
@@ -274,7 +292,7 @@ for attempt in range(100):
         time.sleep(0.05)
 print(f"back after {attempt} retries; robot 1 subscribed {robots[1].n_subscribes} times; "
       f"it sees {sorted(robots[1].fetch())}")
-assert sorted(robots[1].fetch()) == [4]
+check("hub: after the restart robot 1 sees robot 4", sorted(robots[1].fetch()) == [4])
 
 # %%
 for client in (robots[1], robots[3], robot4):
