@@ -37,7 +37,9 @@ from . import beta
 
 @dataclass
 class PPOConfig:
-    """PPO hyperparameters; defaults are rsl_rl's (docs/translation.md, "Beta-PPO")."""
+    """PPO hyperparameters; defaults are rsl_rl's except ``entropy_coef`` (0.005 here, 0.01 in
+    rsl_rl's configurations: the value the shipped policies were trained with) and the three
+    options rsl_rl's PPO lacks (docs/translation.md, "Beta-PPO")."""
 
     num_learning_epochs: int = 5          # passes over each rollout per update
     num_mini_batches: int = 4             # minibatches per epoch (rollout split evenly)
