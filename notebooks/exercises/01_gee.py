@@ -278,8 +278,10 @@ for ch in range(16):
 sal = np.sqrt(sal)
 
 fig, ax = plt.subplots(1, 2, figsize=(9, 3))
-ax[0].bar(range(16), winner, color="tab:blue")
-ax[0].set(xlabel="output channel", ylabel="winning entity", title="arg-max entity per channel")
+ax[0].scatter(range(16), winner, color="tab:blue", s=40)      # a marker per channel: entity 0 is visible too
+ax[0].set(xlabel="output channel", ylabel="winning entity", title="arg-max entity per channel",
+          yticks=range(6), ylim=(-0.5, 5.5))
+ax[0].grid(axis="y", alpha=0.3)
 ax[1].bar(range(6), sal, color="tab:orange")
 ax[1].set(xlabel="entity", ylabel="||dg/dx_k||", title="saliency")
 fig.tight_layout()
