@@ -76,10 +76,19 @@ USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryEr
 
 
 def check_writable_folder(path, name="--out") -> None:
-    """Create ``path`` (a folder) if needed and prove a file can be written in it; ValueError otherwise."""
+    """Prove that the folder ``path`` exists and takes files, or can be created; ValueError otherwise.
+
+    Nothing is created: the check writes (and removes) a temporary file in
+    ``path`` or, when it does not exist yet, in its nearest existing
+    ancestor, so a command that then fails leaves no empty folder behind.
+    """
+    probe = os.path.abspath(os.fspath(path))
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
     try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
+        if not os.path.isdir(probe):
+            raise NotADirectoryError(20, "Not a directory")
+        with tempfile.TemporaryFile(dir=probe):
             pass
     except OSError as err:
         raise ValueError(f"{name} {os.fspath(path)!r} is not a writable folder: {err.strerror or err}") from None

@@ -83,6 +83,8 @@ def run(args) -> int:
     if args.trials < 1 or any(r < 1 for r in args.robots):
         raise ValueError("--trials and --robots must be >= 1")
     policy, env_opts = _centroid_policy(pathlib.Path(args.checkpoint))
+    for R in set(args.robots) | set(args.scaling or ()):      # every robot count, before any file is made
+        sim.make("centroid", n_robots=R, **env_opts)
     out = pathlib.Path(report_folder(args, "runs/compare_mpc", ROOT / "reports"))
     media = out / "centroid"
     media.mkdir(parents=True, exist_ok=True)

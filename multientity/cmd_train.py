@@ -223,6 +223,8 @@ def run(args) -> int:
 
     if args.minutes is not None and not args.minutes > 0:
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")
+    if args.iterations < 1:
+        raise ValueError(f"--iterations must be >= 1, got {args.iterations}")
     if args.envs < 1 or args.steps_per_env < 1:
         raise ValueError("--envs and --steps-per-env must be >= 1")
     if args.resume and args.overwrite:

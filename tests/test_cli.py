@@ -188,3 +188,11 @@ def test_train_packing_stores_its_task_options(tmp_path):
     opts = json.loads((out / "run.json").read_text())["env_options"]
     assert opts["n_boxes"] == 2 and opts["curriculum"] is True and opts["reward_form"] == "paper"
     assert (out / "policy.npz").is_file()
+
+
+def test_a_command_that_fails_its_checks_leaves_no_folder(tmp_path, capsys):
+    t0, c500 = tmp_path / "t0", tmp_path / "c500"
+    assert "--iterations must be >= 1" in _error_line(capsys, ["train", "navigation", "--iterations", "0",
+                                                         "--out", str(t0)])
+    assert "n_robots must lie in" in _error_line(capsys, ["compare-mpc", "--robots", "500", "--out", str(c500)])
+    assert not t0.exists() and not c500.exists()
