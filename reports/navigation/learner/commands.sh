@@ -57,3 +57,7 @@ L=reports/navigation/learner
 multientity compare-runs "table's reward, bootstrapped time-outs (today), 5 M agent-steps=$L/paper_s1,$L/paper_s2" \
   "offset reward, terminal time-outs, reward scaling=$L/offscale_s1" "offset reward, terminal, no value clipping=$L/offnoclip_s1" \
   "table's reward, termination x4=$L/term40_s1" --out $L/long_runs.md
+# concatenation, today's recipe, seed 1 (stopped by hand at iteration 748 of 2000, end of the session;
+# resumable from runs/l11/concat_s1/checkpoint.npz at iteration 740):
+multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+  --validate-every 200 --iterations 2000 --seed 1 --out runs/l11/concat_s1
