@@ -1,5 +1,6 @@
 """The console command: help lists what exists; gradcheck passes."""
 
+import os
 import pathlib
 import subprocess
 import sys
@@ -115,7 +116,6 @@ def test_user_errors_are_one_line_with_exit_2(tmp_path, capsys):
         (["train", "navigation", "--envs", "0", "--out", str(tmp_path / "t")], "--envs"),
         (["demo", "--no-gif", "--out", str(text / "sub")], "not a writable folder"),     # under a file
     ]
-    import os
     if os.geteuid() != 0:                      # root writes anywhere: the check cannot fail there
         cases.append((["demo", "--no-gif", "--out", str(readonly / "sub")], "not a writable folder"))
     for argv, needle in cases:
@@ -196,3 +196,30 @@ def test_a_command_that_fails_its_checks_leaves_no_folder(tmp_path, capsys):
                                                          "--out", str(t0)])
     assert "n_robots must lie in" in _error_line(capsys, ["compare-mpc", "--robots", "500", "--out", str(c500)])
     assert not t0.exists() and not c500.exists()
+
+
+def test_ctrl_c_says_what_was_saved_and_the_resume_works(tmp_path):
+    """SIGINT during training: exit 130, one line naming the checkpoint's iteration and the
+    command that continues; that command does continue the run."""
+    import signal
+    import time
+    out = tmp_path / "run"
+    small = ["--envs", "2", "--steps-per-env", "8", "--num-mini-batches", "2", "--num-learning-epochs", "1",
+             "--robots", "1-2", "--goals", "1", "--terrain", "open", "--checkpoint-every", "1", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "multientity.cli", "train", "navigation", "--iterations", "100000"]
+                            + small, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+    deadline = time.monotonic() + 300
+    while not (out / "checkpoint.npz").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    line = [ln for ln in err.splitlines() if "interrupted" in ln][-1]
+    assert line.startswith("multientity train: interrupted; the checkpoint in") and "--resume" in line, line
+    it = int(line.split("is at iteration ")[1].split(";")[0])
+    assert it >= 1
+    assert cli.main(["train", "navigation", "--iterations", str(it + 1), "--resume", "--out", str(out)]) == 0
+    rows = (out / "progress.csv").read_text().splitlines()
+    assert rows[-1].split(",")[0] == str(it + 1)
