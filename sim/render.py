@@ -105,6 +105,9 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
         pts = np.concatenate([s["robot_pos"] for s in snaps] + ([goals] if goals is not None else []))
         lo, hi = pts.min(0) - 3, pts.max(0) + 3
         extent = (lo[0], lo[1], hi[0], hi[1])
+    half = max(extent[2] - extent[0], extent[3] - extent[1]) / 2      # square view: the map fills the
+    cx, cy = (extent[0] + extent[2]) / 2, (extent[1] + extent[3]) / 2   # (square) axes, no empty bands
+    extent = (cx - half, cy - half, cx + half, cy + half)
     fig, ax = plt.subplots(figsize=(8, 8.6))
     fig.subplots_adjust(left=0.09, right=0.97, top=0.95, bottom=0.14)     # room for the legend below
     every = max(1, int(np.ceil(len(snaps) / max_frames)))
