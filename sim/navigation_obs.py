@@ -111,6 +111,27 @@ def others_index(n):
     return out
 
 
+def neighbors_batch(states, live, n_neighbors, history_steps, comm_radius=None):
+    """Every live slot's neighbour entities in a batch of envs, from the robots' shared states.
+
+    ``states (E, M, S)`` (:func:`robot_states`, slot layout, padded slots
+    anything), ``live (E, M)`` bool. Returns ``neighbors (E*M, n_neighbors,
+    8 + 2H)`` and ``neighbors_mask (E*M, n_neighbors)``: slot ``m``'s others in
+    index order (:func:`neighbor_features`), padded slots and padding zero.
+    Navigation and packing observe their neighbours through it.
+    """
+    E, M, S = states.shape
+    N = E * M
+    nb, nb_mask = neighbor_features(states.reshape(N, S), states[:, others_index(M)].reshape(N, M - 1, S),
+                                    history_steps, comm_radius)
+    # neighbour k of a live ego is live iff k < (robots of its env) - 1: others are in index order
+    real = (np.arange(M - 1)[None, None, :] < (live.sum(1) - 1)[:, None, None]) & live[:, :, None]
+    nb_mask &= real.reshape(N, M - 1)
+    nb[~nb_mask] = 0.0
+    K = int(n_neighbors)
+    return pad_entities(nb, K)[:, :K], pad_entities(nb_mask, K)[:, :K]
+
+
 def observe_batch(envs, slots, n_neighbors, n_goals):
     """The observations of several envs at once, in the slot layout of :class:`sim.vec.VecEnv`.
 
@@ -152,16 +173,7 @@ def observe_batch(envs, slots, n_neighbors, n_goals):
     local[:, 5] = frac.reshape(N)
     states = robot_states(pos.reshape(N, 2), yaw.reshape(N), vel.reshape(N, 2), hist.reshape(T, N, 2),
                           short.reshape(N, 2), H, stride).reshape(E, M, -1)
-    others = others_index(M)
-    S = states.shape[2]
-    nb, nb_mask = neighbor_features(states.reshape(N, S), states[:, others].reshape(N, M - 1, S), H,
-                                    e0.comm_radius)
-    # neighbour k of a live ego is live iff k < (robots of its env) - 1: others are in index order
-    real = (np.arange(M - 1)[None, None, :] < (live.sum(1) - 1)[:, None, None]) & live[:, :, None]
-    nb_mask &= real.reshape(N, M - 1)
-    nb[~nb_mask] = 0.0
-    K = int(n_neighbors)
-    nb, nb_mask = pad_entities(nb, K)[:, :K], pad_entities(nb_mask, K)[:, :K]
+    nb, nb_mask = neighbors_batch(states, live, n_neighbors, H, e0.comm_radius)
     gl = np.empty((E, M, n_goals, 6))
     gl_flat = gl.reshape(N, n_goals, 6)
     write_in_body_frames(gl_flat[..., 0:2], (goals[:, None, :, :] - pos[:, :, None, :]).reshape(N, n_goals, 2), c, s)

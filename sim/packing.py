@@ -80,10 +80,10 @@ from __future__ import annotations
 import numpy as np
 
 from .navigation import MAP_MODES, _count_range
-from .navigation_obs import neighbor_features, others_index, robot_states
+from .navigation_obs import neighbors_batch, robot_states
 from .packing_reward import (BOX_SPEED_MAX, DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SITE_RADIUS,  # noqa: F401
                              reward_terms, reward_terms_batch)
-from .padding import pad_entities, padded
+from .padding import padded
 from .render import draw, save_gif
 from .world import CMD_HIGH, CMD_LOW, ROBOT_SIZE, World, body_to_world, local_map_offsets, local_maps
 from .world import step_worlds, write_in_body_frames
@@ -391,14 +391,7 @@ def observe_batch(envs, slots, n_neighbors, n_boxes):
     aim = pos + body_to_world(cmd[..., :2], yaw)                 # where the last command leads in 1 s (world)
     states = robot_states(pos.reshape(N, 2), yaw.reshape(N), vel.reshape(N, 2), hist.reshape(T, N, 2),
                           aim.reshape(N, 2), H, stride).reshape(E, M, -1)
-    S = states.shape[2]
-    nb, nb_mask = neighbor_features(states.reshape(N, S), states[:, others_index(M)].reshape(N, M - 1, S), H,
-                                    e0.comm_radius)
-    real = (np.arange(M - 1)[None, None, :] < (live.sum(1) - 1)[:, None, None]) & live[:, :, None]
-    nb_mask &= real.reshape(N, M - 1)
-    nb[~nb_mask] = 0.0
-    K = int(n_neighbors)
-    nb, nb_mask = pad_entities(nb, K)[:, :K], pad_entities(nb_mask, K)[:, :K]
+    nb, nb_mask = neighbors_batch(states, live, n_neighbors, H, e0.comm_radius)
     bx = np.empty((E, M, Kb, 5 + 2 * H))
     flat = bx.reshape(N, Kb, 5 + 2 * H)
     write_in_body_frames(flat[..., 0:2], (bpos[:, None] - pos[:, :, None]).reshape(N, Kb, 2), c, s)
