@@ -81,9 +81,10 @@ def add_arguments(parser):
                         help="navigation reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES lists the terms)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
-                        help="navigation reward: 'paper' (the table's terms, the default); 'potential' or "
-                             "'offset' (the same terms without the reward for lingering near unreached "
-                             "goals: as potential differences, or minus their maximum)")
+                        help="navigation reward: 'paper' (the table's terms, the default); 'potential', "
+                             "'offset' or 'complete' (the same terms without the reward for lingering near "
+                             "unreached goals: as potential differences, minus their maximum, or with success "
+                             "paying the discounted rest of their maximum; sim/navigation_reward.py)")
     parser.add_argument("--validate-every", type=int, default=0, metavar="N",
                         help="navigation: every N iterations, save a snapshot and evaluate it on "
                              "--validate-episodes cross-corridor episodes (seeds --validate-seed + k) "

@@ -398,7 +398,8 @@ def step_batch(envs, actions):
         robot_goal_dist = (before, now)
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
                                e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target,
-                               e0.reward_form, e0.reward_gamma)
+                               e0.reward_form, e0.reward_gamma,
+                               np.array([env.max_steps - env.steps for env in envs]))
     reward = sum(terms.values())
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):

@@ -42,7 +42,20 @@ every unreached goal, and makes them costs:
   on the goal): an open goal costs up to 5 per second until it is reached;
 - ``motion`` [1]: ``mean clip(|v|, 0, 1) - 1`` (<= 0), as in the potential form.
 
-In both fixed forms every other term is already a one-off or <= 0, so with
+``reward_form="complete"`` keeps the table's per-decision wage and closes the
+loophole at its end instead:
+
+- ``distance`` [5]: sum over goals of ``exp(-d^2)`` for unreached goals and 1
+  (as at ``d = 0``) for reached ones, so touching a goal never lowers it;
+- ``motion`` [1]: the table's ``mean clip(|v|, 0, 1)``;
+- ``completion`` (on success only): what the two terms' maximum,
+  ``dt * (5 * n_goals + 1)`` per decision, would pay over the decisions left
+  in the episode, discounted with ``gamma``:
+  ``dt (5 n_goals + 1) * gamma (1 - gamma^N) / (1 - gamma)``, ``N`` decisions
+  left after this one. Success is then the best way to spend the time left,
+  and the wage early in an episode (all that exploration sees) is the table's.
+
+In the three fixed forms every other term is already a one-off or <= 0, so with
 time-outs treated as terminal, ending an episode by success is worth more than
 any way of lingering, for any time left. It is not the default: trained with it, the
 recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
@@ -86,7 +99,7 @@ SHAPING_METRICS = ("euclidean", "geodesic")
 # so the 1.4 m doors of the hardest rooms stay open (sim/geodesic.py; the door test reads this value)
 SHAPING_INFLATE = 0.0
 SHAPING_TARGETS = ("goals", "nearest", "matching")
-REWARD_FORMS = ("paper", "potential", "offset")
+REWARD_FORMS = ("paper", "potential", "offset", "complete")
 
 
 def ordered_sum(x):
@@ -135,7 +148,8 @@ def _nearest(D, robot_live):
 
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
-                       robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99):
+                       robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99,
+                       decisions_left=None):
     """Team reward terms of one decision for E envs at once, padded: each term (E,).
 
     robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
@@ -143,7 +157,8 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     goal_live (E, G); reached_before/reached_now (E, G) bool; collided (E, R)
     bool; success (E,) bool; robot_goal_dist None (straight-line distances)
     or ``(before (E, R, G), now (E, R, G))`` robot-to-goal distances (m), e.g.
-    geodesic. Padded robots and goals may hold anything. See
+    geodesic; decisions_left (E,) int, the decisions an env has left after
+    this one (needed for ``reward_form="complete"``). Padded robots and goals may hold anything. See
     :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``
     and ``gamma``.
     """
@@ -171,6 +186,14 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     elif reward_form == "offset":   # the table's terms minus their maximum: <= 0, same slopes
         distance = dt * ordered_sum(np.where(open_now, np.exp(-dist ** 2) - 1.0, 0.0))
         motion = motion - 1.0
+    elif reward_form == "complete":  # reached goals pay as at d = 0; success pays the discounted rest
+        if decisions_left is None:
+            raise ValueError("decisions_left is required when reward_form='complete'")
+        distance = dt * ordered_sum(np.where(goal_live, np.where(reached_now, 1.0, np.exp(-dist ** 2)), 0.0))
+        wage = dt * (sc["distance"] * goal_live.sum(1) + sc["motion"])             # (E,) the maximum per decision
+        left = np.maximum(np.asarray(decisions_left, dtype=np.float64), 0.0)
+        rest = gamma * (1.0 - gamma ** left) / (1.0 - gamma) if gamma < 1.0 else left
+        completion = np.where(success, wage * rest, 0.0)
     else:   # "potential": gamma Phi(s') - Phi(s), Phi = sum over goals of (1 if reached else exp(-d^2))
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when reward_form='potential'")
@@ -184,6 +207,8 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
          "motion": sc["motion"] * dt * motion,
          "neighbor": sc["neighbor"] * dt * (np.count_nonzero(close, axis=1) / n_robots),
          "collision": sc["collision"] * dt * np.count_nonzero(collided & robot_live, axis=1) / n_robots}
+    if reward_form == "complete":
+        t["completion"] = completion
     if shaping:
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when shaping=True")
@@ -220,7 +245,7 @@ def _progress(D0, D1, robot_live, open_before, open_now, shaping_target):
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
                  scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
-                 reward_form="paper", gamma=0.99):
+                 reward_form="paper", gamma=0.99, decisions_left=None):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
@@ -233,7 +258,8 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     ``reward_form``: ``"paper"`` (the table's per-decision terms),
     ``"potential"`` or ``"offset"`` (the same terms without the reward for
     lingering; module docstring); ``gamma``: the discount the potential form
-    is written for.
+    and the complete form are written for; ``decisions_left`` (int) the
+    decisions left in the episode after this one (complete form).
     Returns a dict term -> float; the reward is the sum of its values. (One
     env of :func:`reward_terms_batch`.)
     """
@@ -244,7 +270,8 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
                            np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
                            np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
                            None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
-                           shaping_target, reward_form, gamma)
+                           shaping_target, reward_form, gamma,
+                           None if decisions_left is None else np.array([decisions_left]))
     return {k: float(v[0]) for k, v in t.items()}
 
 

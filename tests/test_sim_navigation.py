@@ -227,7 +227,7 @@ def test_potential_reward_terms_on_a_constructed_situation():
         nav(reward_gamma=0.0)
 
 
-@pytest.mark.parametrize("form", ["potential", "offset", "paper"])
+@pytest.mark.parametrize("form", ["potential", "offset", "paper", "complete"])
 def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(form):
     """One robot circles 0.85 m from the last open goal at 1 m/s (without touching it: its
     0.25 m half-width leaves 0.6 m > the 0.5 m goal radius) until the time limit, or touches
@@ -239,10 +239,10 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
     goals = np.array([[0.0, 0.0], [20.0, 0.0]])                        # goal 1 reached earlier
     reached = np.array([False, True])
 
-    def terms(p0, p1, v, now_reached, success):
+    def terms(p0, p1, v, now_reached, success, left=450):
         return sum(reward_terms(np.array([p1]), np.array([v]), goals, reached, now_reached,
                                 np.zeros(1, bool), success, dt=dt, robot_pos_before=np.array([p0]),
-                                reward_form=form, gamma=gamma).values())
+                                reward_form=form, gamma=gamma, decisions_left=left).values())
     a0, a1 = 0.0, 1.0 * dt / d                                         # 0.1 m along the circle
     circle = lambda a: np.array([d * math.cos(a), d * math.sin(a)])      # noqa: E731
     tangent = np.array([-math.sin(a1), math.cos(a1)])
@@ -255,6 +255,16 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
     if form in ("potential", "offset"):
         assert linger < 0 < finish
         assert finish > linger_n.max() and finish >= later_n.max()
+    elif form == "complete":   # lingering pays, but finishing with N decisions left pays more, for every N
+        assert linger > 0.3
+        for left in (0, 1, 10, 45, 100, 449):
+            now = terms(circle(a0), 0.7 * circle(a0) / d, np.array([-1.0, 0.0]), np.array([True, True]), True, left)
+            k = np.arange(1, left + 2)                 # linger k decisions (the last one times out)
+            assert now > (linger * (1 - gamma ** k) / (1 - gamma)).max()
+            later = [linger * (1 - gamma ** (j - 1)) / (1 - gamma) + gamma ** (j - 1) * terms(
+                circle(a0), 0.7 * circle(a0) / d, np.array([-1.0, 0.0]), np.array([True, True]), True,
+                left - j + 1) for j in (2, 10, left + 1) if j <= left + 1]
+            assert all(now >= x for x in later)
     else:
         assert linger > 0.3 and linger_n[-1] > 2 * finish               # the loophole, measured
         first = int(n[np.argmax(linger_n > finish)])
