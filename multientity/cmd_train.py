@@ -41,7 +41,7 @@ from gee.checkpoint import write_json_atomic
 from multientity.evaluation import run_episodes_batched, summarize
 from rl import PPOConfig, train
 from rl.policy import load_checkpoint
-from sim.navigation import REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
+from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
 
@@ -85,6 +85,9 @@ def add_arguments(parser):
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
                              "unreached goals: as potential differences, minus their maximum, or with success "
                              "paying the discounted rest of their maximum; sim/navigation_reward.py)")
+    parser.add_argument("--entity-order", choices=ENTITY_ORDERS, default=None,
+                        help="navigation: entities in index order (the default) or nearest first per robot "
+                             "(only the concatenation encoder can tell the difference)")
     parser.add_argument("--validate-every", type=int, default=0, metavar="N",
                         help="navigation: every N iterations, save a snapshot and evaluate it on "
                              "--validate-episodes cross-corridor episodes (seeds --validate-seed + k) "
@@ -122,6 +125,8 @@ def env_options_from_args(args) -> dict:
             opts["shaping_target"] = args.shaping_target
         if getattr(args, "reward_form", None):
             opts["reward_form"] = args.reward_form
+        if getattr(args, "entity_order", None):
+            opts["entity_order"] = args.entity_order
         scales = {}
         for item in getattr(args, "reward_scale", None) or ():
             name, sep, value = item.partition("=")
@@ -162,7 +167,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # different value is an error (everything else -- iterations, minutes, checkpointing,
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
-                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "dtype", "seed") + tuple(
+                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order", "dtype",
+                "seed") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")

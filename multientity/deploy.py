@@ -120,6 +120,9 @@ def load_navigation_policy(checkpoint, n_robots, n_goals, terrain="open", time_l
     if extra.get("task") != "navigation":
         raise ValueError(f"checkpoint: {path} is a policy for task {extra.get('task')!r}, not navigation")
     opts = dict(extra.get("env_options", {}))
+    if opts.get("entity_order", "index") != "index":     # the robots order neighbours by id (deploy_robot.py)
+        raise ValueError(f"checkpoint: {path} was trained with entity_order={opts['entity_order']!r}; deploy "
+                         "orders neighbours by robot id only (a GEE policy does not depend on the order)")
     opts.update(n_robots=int(n_robots), n_goals=int(n_goals), terrain=terrain,
                 difficulty=float(difficulty), record=bool(record))
     if time_limit_s is not None:

@@ -55,7 +55,8 @@ import numpy as np
 
 from .frames import body_to_world
 from .geodesic import GeodesicField, distances
-from .navigation_obs import neighbor_features, observe_batch, others_index, robot_states, state_dim, state_slices
+from .navigation_obs import (ENTITY_ORDERS, neighbor_features, observe_batch, others_index, robot_states,
+                             sort_by_distance, state_dim, state_slices)
 from .navigation_reward import (DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SHAPING_INFLATE, SHAPING_METRICS,
                                 SHAPING_TARGETS, greedy_matching, ordered_sum, reward_terms, reward_terms_batch)
 from .padding import padded
@@ -65,7 +66,8 @@ from .world import ROBOT_SIZE, World, local_map_offsets, step_worlds
 
 __all__ = ["NavigationEnv", "TERRAINS", "MAP_MODES", "goal_touch_distance", "step_batch", "observe_batch",
            # sim.navigation_obs
-           "robot_states", "state_slices", "state_dim", "neighbor_features", "others_index",
+           "robot_states", "state_slices", "state_dim", "neighbor_features", "others_index", "ENTITY_ORDERS",
+           "sort_by_distance",
            # sim.navigation_reward
            "DEFAULT_SCALES", "FAITHFUL", "REWARD_FORMS", "SHAPING_INFLATE", "SHAPING_METRICS", "SHAPING_TARGETS",
            "greedy_matching", "ordered_sum", "reward_terms", "reward_terms_batch"]
@@ -111,7 +113,9 @@ class NavigationEnv:
     ``record`` (keep snapshots for :meth:`render`), ``curriculum_level`` start,
     ``shaping_metric`` ``"euclidean"`` or ``"geodesic"`` (progress shaping distance),
     ``shaping_target`` ``"goals"``, ``"nearest"`` or ``"matching"`` (what it measures
-    progress towards; module docstring).
+    progress towards; module docstring), ``entity_order`` ``"index"`` (entities in
+    robot / goal index order) or ``"distance"`` (nearest first, per robot; only
+    the concatenation encoder can tell, :func:`sim.navigation_obs.sort_by_distance`).
     """
 
     task = "navigation"
@@ -122,7 +126,7 @@ class NavigationEnv:
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
                  curriculum_level=0, shaping_metric="euclidean", shaping_target="goals",
-                 reward_form="paper", reward_gamma=0.99):
+                 reward_form="paper", reward_gamma=0.99, entity_order="index"):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -147,6 +151,8 @@ class NavigationEnv:
             raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
         if not 0.0 < float(reward_gamma) <= 1.0:
             raise ValueError(f"reward_gamma must be in (0, 1], got {reward_gamma!r}")
+        if entity_order not in ENTITY_ORDERS:
+            raise ValueError(f"entity_order must be one of {ENTITY_ORDERS}, got {entity_order!r}")
         if not 0 <= int(curriculum_level) < len(CURRICULUM):
             raise ValueError(f"curriculum_level must be in [0, {len(CURRICULUM) - 1}], got {curriculum_level!r}")
         self.terrain, self.difficulty = terrain, float(difficulty)
@@ -156,6 +162,7 @@ class NavigationEnv:
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
         self.shaping_metric, self.shaping_target = shaping_metric, shaping_target
         self.reward_form, self.reward_gamma = reward_form, float(reward_gamma)
+        self.entity_order = entity_order
         self._field = None                       # GeodesicField of the episode (geodesic shaping only)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.record, self.level = bool(record), int(curriculum_level)

@@ -132,6 +132,23 @@ def neighbors_batch(states, live, n_neighbors, history_steps, comm_radius=None):
     return pad_entities(nb, K)[:, :K], pad_entities(nb_mask, K)[:, :K]
 
 
+ENTITY_ORDERS = ("index", "distance")
+
+
+def sort_by_distance(x, mask):
+    """Entities of each row ordered nearest first, padding last: ``x (N, K, d)``, ``mask (N, K)`` -> both reordered.
+
+    The distance is the norm of columns 0:2, the entity's body-frame position
+    (m) in both navigation categories. Stable, so ties keep index order. Only
+    the concatenation encoder sees the difference (a max-pool is invariant to
+    the order): ``entity_order="distance"`` hands it the symmetry the GEE has
+    built in.
+    """
+    key = np.where(mask, np.hypot(x[..., 0], x[..., 1]), np.inf)
+    idx = np.argsort(key, axis=1, kind="stable")
+    return np.take_along_axis(x, idx[..., None], 1), np.take_along_axis(mask, idx, 1)
+
+
 def observe_batch(envs, slots, n_neighbors, n_goals):
     """The observations of several envs at once, in the slot layout of :class:`sim.vec.VecEnv`.
 
@@ -184,5 +201,8 @@ def observe_batch(envs, slots, n_neighbors, n_goals):
     gl_mask = (live[:, :, None] & goal_live[:, None, :]).reshape(N, n_goals)
     gl_flat[~gl_mask] = 0.0
     local[~live.reshape(N)] = 0.0
+    if e0.entity_order == "distance":
+        nb, nb_mask = sort_by_distance(nb, nb_mask)
+        gl_flat, gl_mask = sort_by_distance(gl_flat, gl_mask)
     return {"local": local, "agent_mask": live.reshape(N), "neighbors": nb, "neighbors_mask": nb_mask,
             "goals": gl_flat, "goals_mask": gl_mask}

@@ -694,3 +694,24 @@ def test_step_batch_refuses_envs_with_different_reward_options():
     with pytest.raises(ValueError, match="share"):
         step_batch([a, b], [np.zeros((1, 2)), np.zeros((1, 2))])
     assert a.steps == 0 and b.steps == 0                    # nothing moved
+
+
+def test_entity_order_distance_sorts_each_robots_entities_nearest_first_and_keeps_the_rest():
+    """entity_order='distance': the same entity rows and masks as index order, per robot sorted
+    nearest first with padding last; a GEE cannot tell (max-pool), so only the order differs."""
+    kw = dict(n_robots=4, n_goals=3, terrain="open", seed=3)
+    a, b = sim.make("navigation", **kw), sim.make("navigation", entity_order="distance", **kw)
+    oa, ob = a.reset(seed=3), b.reset(seed=3)
+    np.testing.assert_array_equal(oa["local"], ob["local"])
+    for c in ("neighbors", "goals"):
+        for r in range(4):
+            m = oa[c + "_mask"][r]
+            assert ob[c + "_mask"][r].sum() == m.sum()
+            d = np.hypot(ob[c][r, :, 0], ob[c][r, :, 1])[ob[c + "_mask"][r]]
+            assert np.all(np.diff(d) >= 0)
+            key = lambda rows: sorted(map(tuple, rows))     # noqa: E731  same rows as a set
+            assert key(oa[c][r][m]) == key(ob[c][r][ob[c + "_mask"][r]])
+    # ordering actually changed something in this episode (else the test proves nothing)
+    assert any(not np.array_equal(oa[c], ob[c]) for c in ("neighbors", "goals"))
+    with pytest.raises(ValueError, match="entity_order"):
+        sim.make("navigation", entity_order="random")
