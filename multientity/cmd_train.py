@@ -81,7 +81,7 @@ def add_arguments(parser):
                         help="navigation reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES lists the terms)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
-                        help="navigation reward: 'paper' (the table's terms, the default); 'potential', "
+                        help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
                              "unreached goals: as potential differences, minus their maximum, or with success "
                              "paying the discounted rest of their maximum; sim/navigation_reward.py)")
@@ -249,6 +249,7 @@ def run(args) -> int:
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     if args.task == "packing":
         env_options.setdefault("reward_form", "paper")
+        env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)
     cfg_kw = {"num_steps_per_env": args.steps_per_env}

@@ -151,8 +151,9 @@ class PackingEnv:
     curriculum) with ``curriculum_level`` its start (0-8), ``site_radius`` m
     (1.5), ``local_map`` in ``{"none", "coarse", "full"}``,
     ``history_steps``/``history_stride`` (neighbour and box history),
-    ``comm_radius`` (m, None = all neighbours), ``reward_form`` ``"paper"`` or
-    ``"offset"``, ``shaping`` bool (added, not the paper's), ``reward_scales``
+    ``comm_radius`` (m, None = all neighbours), ``reward_form`` ``"paper"``,
+    ``"offset"`` or ``"complete"`` with ``reward_gamma`` the discount the
+    complete form is written for (PPO's), ``shaping`` bool (added, not the paper's), ``reward_scales``
     dict, ``record`` (keep snapshots for :meth:`render`).
     """
 
@@ -163,7 +164,7 @@ class PackingEnv:
                  robot_distance=(2.0, DISTANCE_MAX), box_distance=(1.5, DISTANCE_MAX), curriculum=False,
                  curriculum_level=0, site_radius=SITE_RADIUS, local_map="none", history_steps=3,
                  history_stride=5, comm_radius=None, reward_form="paper", shaping=True, reward_scales=None,
-                 record=True):
+                 record=True, reward_gamma=0.99):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.box_range = _count_range("n_boxes", n_boxes, 1, 10)
         if not (isinstance(site_radius, (int, float, np.integer, np.floating)) and 0 < float(site_radius) < 10):
@@ -180,6 +181,8 @@ class PackingEnv:
                              f"got {history_steps!r}, {history_stride!r}")
         if reward_form not in REWARD_FORMS:
             raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
+        if not (isinstance(reward_gamma, (int, float, np.integer, np.floating)) and 0 < float(reward_gamma) <= 1):
+            raise ValueError(f"reward_gamma must be a number in (0, 1], got {reward_gamma!r}")
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
         if unknown:
             raise ValueError(f"reward_scales: unknown terms {sorted(unknown)}; known: {list(DEFAULT_SCALES)}")
@@ -196,6 +199,7 @@ class PackingEnv:
         self.H, self.stride = int(history_steps), int(history_stride)
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.reward_form, self.shaping, self.record = reward_form, bool(shaping), bool(record)
+        self.reward_gamma = float(reward_gamma)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.dt = 0.02 * self.decimation
         self.max_steps = int(round(self.time_limit_s / self.dt))
@@ -418,12 +422,13 @@ def step_batch(envs, actions):
     ``reward (E,)``, ``success (E,)``, ``truncated (E,)`` and ``{term: (E,)}``.
     """
     e0 = envs[0]
-    same = (e0.dt, e0.scales, e0.shaping, e0.reward_form, e0.site_radius)
+    same = (e0.dt, e0.scales, e0.shaping, e0.reward_form, e0.site_radius, e0.reward_gamma)
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
-        if (env.dt, env.scales, env.shaping, env.reward_form, env.site_radius) != same:
-            raise ValueError("step_batch: the envs must share dt, reward scales, reward_form, shaping and site_radius")
+        if (env.dt, env.scales, env.shaping, env.reward_form, env.site_radius, env.reward_gamma) != same:
+            raise ValueError("step_batch: the envs must share dt, reward scales, reward_form, shaping, "
+                             "site_radius and reward_gamma")
         env.check_actions(a)
     E = len(envs)
     worlds = [env.world for env in envs]
@@ -444,7 +449,8 @@ def step_batch(envs, actions):
     inside = (np.hypot(bpos[..., 0], bpos[..., 1]) <= e0.site_radius) & blive
     success = (inside | ~blive).all(1)
     terms = reward_terms_batch(pos, live, bpos, bvel, blive, success, e0.dt, e0.scales, e0.reward_form,
-                               e0.shaping, pos0, box0, e0.site_radius)
+                               e0.shaping, pos0, box0, e0.site_radius, e0.reward_gamma,
+                               np.array([env.max_steps - env.steps for env in envs]))
     reward = sum(terms.values())
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):

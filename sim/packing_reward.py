@@ -4,7 +4,14 @@ Paper Table "Rewards", rows "Box Packing": termination 5, progress 0.25,
 box velocity 0.1, box position 0.5, neighbour distance -1; per-decision terms
 times ``dt``. ``reward_form="paper"`` is the table as written; ``"offset"``
 subtracts each per-decision term's maximum so every one is <= 0 (no reward
-for lingering). ``shaping=True`` adds two potential differences that are not
+for lingering); ``"complete"`` keeps the table's per-decision terms and, on
+success, adds ``completion``: what every per-decision term at its maximum
+(``progress`` 1, ``box_position`` 1 per box, ``box_velocity`` ``v_max`` per
+box) would pay over the decisions left, discounted with ``gamma``:
+``dt (0.25 + 0.5 B + 0.1 v_max B) gamma (1 - gamma^N) / (1 - gamma)``
+(``N`` decisions left after this one). No way of lingering earns more per
+decision than that maximum, so with terminal time-outs finishing beats it for
+any time left, and the reward before success is the table's. ``shaping=True`` adds two potential differences that are not
 the paper's (``shaping_approach``, ``shaping_box``).
 """
 
@@ -20,18 +27,20 @@ BOX_SPEED_MAX = float(CMD_HIGH[0])                        # m/s, the offset form
 DEFAULT_SCALES = {"termination": 5.0, "progress": 0.25, "box_velocity": 0.1, "box_position": 0.5,
                   "neighbor": -1.0, "shaping_approach": 1.0, "shaping_box": 1.0}
 FAITHFUL = ("termination", "progress", "box_velocity", "box_position", "neighbor")
-REWARD_FORMS = ("paper", "offset")
+REWARD_FORMS = ("paper", "offset", "complete")
 
 
 def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, success, dt=0.1, scales=None,
                        reward_form="paper", shaping=True, robot_pos_before=None, box_pos_before=None,
-                       site_radius=SITE_RADIUS):
+                       site_radius=SITE_RADIUS, gamma=0.99, decisions_left=None):
     """Team reward terms of one decision for E envs at once, padded: each term (E,), times its scale.
 
     robot_pos, robot_pos_before (E, R, 2) m with robot_live (E, R) bool; box_pos,
     box_pos_before (E, B, 2) m and box_vel (E, B, 2) m/s with box_live (E, B);
     all world frame, the site's centre at the origin; success (E,) bool. Padded
-    entries may hold anything finite. See the module docstring for the terms.
+    entries may hold anything finite; decisions_left (E,) int, the decisions
+    each env has left after this one, and gamma (PPO's discount) are needed
+    for ``reward_form="complete"``. See the module docstring for the terms.
     """
     if reward_form not in REWARD_FORMS:
         raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
@@ -56,6 +65,13 @@ def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, succes
          "box_velocity": sc["box_velocity"] * dt * ordered_sum(np.where(box_live, v_to, 0.0)),
          "box_position": sc["box_position"] * dt * ordered_sum(np.where(box_live, position, 0.0)),
          "neighbor": sc["neighbor"] * dt * np.count_nonzero(close, axis=1) / n_r}
+    if reward_form == "complete":
+        if decisions_left is None:
+            raise ValueError("decisions_left is required when reward_form='complete'")
+        wage = dt * (sc["progress"] + (sc["box_position"] + sc["box_velocity"] * BOX_SPEED_MAX) * n_b)
+        left = np.maximum(np.asarray(decisions_left, dtype=np.float64), 0.0)
+        rest = gamma * (1.0 - gamma ** left) / (1.0 - gamma) if gamma < 1.0 else left
+        t["completion"] = np.where(success, wage * rest, 0.0)
     if shaping:
         if robot_pos_before is None or box_pos_before is None:
             raise ValueError("robot_pos_before and box_pos_before are required when shaping=True")
@@ -75,12 +91,14 @@ def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, succes
 
 
 def reward_terms(robot_pos, box_pos, box_vel, success, dt=0.1, scales=None, reward_form="paper",
-                 shaping=True, robot_pos_before=None, box_pos_before=None, site_radius=SITE_RADIUS):
+                 shaping=True, robot_pos_before=None, box_pos_before=None, site_radius=SITE_RADIUS,
+                 gamma=0.99, decisions_left=None):
     """One env of :func:`reward_terms_batch`: robot_pos (R, 2), box_pos/box_vel (B, 2), success bool
     -> dict term -> float (the reward is the sum of its values)."""
     one = lambda x: None if x is None else np.asarray(x, dtype=np.float64)[None]      # noqa: E731
     rp, bp = one(robot_pos), one(box_pos)
     t = reward_terms_batch(rp, np.ones(rp.shape[:2], bool), bp, one(box_vel), np.ones(bp.shape[:2], bool),
                            np.array([bool(success)]), dt, scales, reward_form, shaping, one(robot_pos_before),
-                           one(box_pos_before), site_radius)
+                           one(box_pos_before), site_radius, gamma,
+                           None if decisions_left is None else np.array([decisions_left]))
     return {k: float(v[0]) for k, v in t.items()}

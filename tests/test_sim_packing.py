@@ -144,7 +144,7 @@ def test_reward_terms_in_the_env_sum_to_the_reward_and_honour_scales():
     assert set(env2.step(np.zeros((2, 3)))[4]["reward_terms"]) == set(FAITHFUL)
 
 
-@pytest.mark.parametrize("form", ["paper", "offset"])
+@pytest.mark.parametrize("form", ["paper", "offset", "complete"])
 @pytest.mark.parametrize("shaping", [False, True])
 def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(form, shaping):
     """Four boxes: three on the site's centre, the last 1.6 m out, two robots holding it there.
@@ -159,15 +159,25 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
     b1 = np.vstack([r_in, [[-1.4, 0.0]]])
     still = np.zeros((4, 2))
     kw = dict(reward_form=form, shaping=shaping, robot_pos_before=rp, box_pos_before=b0)
-    linger = sum(reward_terms(rp, b0, still, False, **kw).values())
+    linger = sum(reward_terms(rp, b0, still, False, decisions_left=449, **kw).values())
     push_v = np.vstack([np.zeros((3, 2)), [[2.0, 0.0]]])
-    finish = sum(reward_terms(rp + [0.2, 0.0], b1, push_v, True, **kw).values())
+    finish = sum(reward_terms(rp + [0.2, 0.0], b1, push_v, True, decisions_left=449, **kw).values())
     n = np.arange(1, 451)
     linger_n = linger * (1 - gamma ** n) / (1 - gamma)
     later_n = linger * (1 - gamma ** (n - 1)) / (1 - gamma) + gamma ** (n - 1) * finish
     if form == "offset":
         assert linger < 0 < finish
         assert finish > linger_n.max() and finish >= later_n.max()
+    elif form == "complete":   # lingering pays the table's wage, finishing with N left pays more, every N
+        assert linger > 0.15
+
+        def finish_at(left):
+            return sum(reward_terms(rp + [0.2, 0.0], b1, push_v, True, decisions_left=left, **kw).values())
+        for left in (0, 1, 10, 45, 100, 449):
+            k = np.arange(1, left + 2)
+            assert finish_at(left) > (linger * (1 - gamma ** k) / (1 - gamma)).max()
+            assert all(finish_at(left) >= linger * (1 - gamma ** (j - 1)) / (1 - gamma)
+                       + gamma ** (j - 1) * finish_at(left - j + 1) for j in (2, 10, left + 1) if j <= left + 1)
     else:
         assert linger > 0.15 and linger_n[-1] > 2 * finish               # the loophole, measured
         first = int(n[np.argmax(linger_n > finish)])
