@@ -89,9 +89,10 @@ def add_arguments(parser):
                         help="navigation: entities in index order (the default) or nearest first per robot "
                              "(only the concatenation encoder can tell the difference)")
     parser.add_argument("--validate-every", type=int, default=0, metavar="N",
-                        help="navigation: every N iterations, save a snapshot and evaluate it on "
-                             "--validate-episodes cross-corridor episodes (seeds --validate-seed + k) "
-                             "into validation.csv (0: never)")
+                        help="every N iterations, save a snapshot and evaluate it on --validate-episodes "
+                             "episodes (seeds --validate-seed + k) into validation.csv (0: never): navigation "
+                             "on the cross-corridor test layout, packing with 4 robots x 4 boxes over the "
+                             "full spawn range")
     parser.add_argument("--validate-episodes", type=int, default=50)
     parser.add_argument("--validate-seed", type=int, default=5000)
     group = parser.add_argument_group("PPO (rl.PPOConfig; unset flags keep its defaults)")
@@ -143,6 +144,29 @@ def env_options_from_args(args) -> dict:
         if getattr(args, "reward_form", None):
             opts["reward_form"] = args.reward_form
     return opts
+
+
+def packing_validation(env_options: dict, episodes: int, seed: int):
+    """Policy -> {success_rate, boxes_in_site_fraction, completion_time_mean_s} on 4 robots x 4 boxes
+    over the full spawn range (no curriculum), one batched env per episode, seeds ``seed`` ..."""
+    if episodes < 1:
+        raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
+    kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_boxes", "curriculum", "curriculum_level")}
+    kw.update(n_robots=4, n_boxes=4, curriculum=False)
+
+    def validate(policy):
+        venv = sim.make_vec("packing", n_envs=episodes, seed=seed, record=False, **kw)
+        obs, first = venv.reset(), {}
+        while len(first) < venv.n_envs:
+            obs, _, _, _, info = venv.step(policy.act(obs, deterministic=True))
+            for ep in info.get("episodes", ()):
+                first.setdefault(ep["env"], ep)
+        eps = list(first.values())
+        done = [e["completion_time_s"] for e in eps if e["success"]]
+        return {"success_rate": float(np.mean([e["success"] for e in eps])),
+                "boxes_in_site_fraction": float(np.mean([e["boxes_in_site"] / e["n_boxes"] for e in eps])),
+                "completion_time_mean_s": float(np.mean(done)) if done else float("nan")}
+    return validate
 
 
 def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
@@ -265,9 +289,10 @@ def run(args) -> int:
         write_json_atomic(out / "run.json", {"command": "multientity train", "settings": settings, **extra})
     validate = None
     if args.validate_every:
-        if args.task != "navigation":
-            raise ValueError("--validate-every: validation episodes exist for navigation only")
-        validate = cross_corridor_validation(env_options, args.validate_episodes, args.validate_seed)
+        if args.task not in ("navigation", "packing"):
+            raise ValueError("--validate-every: validation episodes exist for navigation and packing only")
+        make = cross_corridor_validation if args.task == "navigation" else packing_validation
+        validate = make(env_options, args.validate_episodes, args.validate_seed)
     summary = train(venv, out, iterations=args.iterations, config=config, network=network, resume=args.resume,
                     seed=args.seed, checkpoint_every=args.checkpoint_every, extra_spec=extra,
                     max_seconds=60 * args.minutes if args.minutes else None, validate=validate,
