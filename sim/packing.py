@@ -152,7 +152,7 @@ class PackingEnv:
     (1.5), ``local_map`` in ``{"none", "coarse", "full"}``,
     ``history_steps``/``history_stride`` (neighbour and box history),
     ``comm_radius`` (m, None = all neighbours), ``reward_form`` ``"paper"``,
-    ``"offset"`` or ``"complete"`` with ``reward_gamma`` the discount the
+    ``"offset"``, ``"complete"`` or ``"potential"`` with ``reward_gamma`` the discount the
     complete form is written for (PPO's), ``shaping`` bool (added, not the paper's), ``reward_scales``
     dict, ``record`` (keep snapshots for :meth:`render`).
     """

@@ -11,7 +11,13 @@ box) would pay over the decisions left, discounted with ``gamma``:
 ``dt (0.25 + 0.5 B + 0.1 v_max B) gamma (1 - gamma^N) / (1 - gamma)``
 (``N`` decisions left after this one). No way of lingering earns more per
 decision than that maximum, so with terminal time-outs finishing beats it for
-any time left, and the reward before success is the table's. ``shaping=True`` adds two potential differences that are not
+any time left, and the reward before success is the table's.
+``"potential"`` writes the two lingering terms as potential-based shaping
+(Ng, Harada & Russell 1999) with ``gamma``: ``progress`` ``gamma Phi' - Phi`` with
+``Phi = N_in / N`` and ``box_position`` ``gamma Phi' - Phi`` with ``Phi = sum exp(-d^2)``
+(each box's whole pull, once, instead of per decision); ``box_velocity`` stays
+the table's (its integral is the distance a box moved towards the site, which
+pays nothing for standing still). ``shaping=True`` adds two potential differences that are not
 the paper's (``shaping_approach``, ``shaping_box``).
 """
 
@@ -27,7 +33,7 @@ BOX_SPEED_MAX = float(CMD_HIGH[0])                        # m/s, the offset form
 DEFAULT_SCALES = {"termination": 5.0, "progress": 0.25, "box_velocity": 0.1, "box_position": 0.5,
                   "neighbor": -1.0, "shaping_approach": 1.0, "shaping_box": 1.0}
 FAITHFUL = ("termination", "progress", "box_velocity", "box_position", "neighbor")
-REWARD_FORMS = ("paper", "offset", "complete")
+REWARD_FORMS = ("paper", "offset", "complete", "potential")
 
 
 def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, success, dt=0.1, scales=None,
@@ -40,7 +46,7 @@ def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, succes
     all world frame, the site's centre at the origin; success (E,) bool. Padded
     entries may hold anything finite; decisions_left (E,) int, the decisions
     each env has left after this one, and gamma (PPO's discount) are needed
-    for ``reward_form="complete"``. See the module docstring for the terms.
+    for ``reward_form="complete"`` (gamma also for ``"potential"``). See the module docstring for the terms.
     """
     if reward_form not in REWARD_FORMS:
         raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
@@ -60,10 +66,19 @@ def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, succes
     dd = (dr * dr).sum(-1)
     dd[:, np.arange(R), np.arange(R)] = np.inf
     close = (np.where(robot_live[:, None, :], dd, np.inf).min(2) < 1.0) & robot_live
+    pay_progress = dt * progress                                      # per decision, times dt
+    pay_position = dt * ordered_sum(np.where(box_live, position, 0.0))
+    if reward_form == "potential":   # gamma Phi(s') - Phi(s), not times dt: each box's pull is paid once in total
+        if box_pos_before is None:
+            raise ValueError("box_pos_before is required when reward_form='potential'")
+        d0 = np.hypot(box_pos_before[..., 0], box_pos_before[..., 1])
+        pay_progress = gamma * progress - np.count_nonzero((d0 <= site_radius) & box_live, axis=1) / n_b
+        pay_position = (gamma * ordered_sum(np.where(box_live, position, 0.0))
+                        - ordered_sum(np.where(box_live, np.exp(-d0 * d0), 0.0)))
     t = {"termination": sc["termination"] * success.astype(np.float64),
-         "progress": sc["progress"] * dt * progress,
+         "progress": sc["progress"] * pay_progress,
          "box_velocity": sc["box_velocity"] * dt * ordered_sum(np.where(box_live, v_to, 0.0)),
-         "box_position": sc["box_position"] * dt * ordered_sum(np.where(box_live, position, 0.0)),
+         "box_position": sc["box_position"] * pay_position,
          "neighbor": sc["neighbor"] * dt * np.count_nonzero(close, axis=1) / n_r}
     if reward_form == "complete":
         if decisions_left is None:

@@ -127,7 +127,7 @@ def test_every_reward_term_on_a_constructed_situation():
     with pytest.raises(ValueError, match="box_pos_before"):
         reward_terms(rp, bp, bv, False)
     with pytest.raises(ValueError, match="reward_form"):
-        reward_terms(rp, bp, bv, False, shaping=False, reward_form="potential")
+        reward_terms(rp, bp, bv, False, shaping=False, reward_form="hover")
 
 
 def test_reward_terms_in_the_env_sum_to_the_reward_and_honour_scales():
@@ -144,7 +144,7 @@ def test_reward_terms_in_the_env_sum_to_the_reward_and_honour_scales():
     assert set(env2.step(np.zeros((2, 3)))[4]["reward_terms"]) == set(FAITHFUL)
 
 
-@pytest.mark.parametrize("form", ["paper", "offset", "complete"])
+@pytest.mark.parametrize("form", ["paper", "offset", "complete", "potential"])
 @pytest.mark.parametrize("shaping", [False, True])
 def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(form, shaping):
     """Four boxes: three on the site's centre, the last 1.6 m out, two robots holding it there.
@@ -165,8 +165,8 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
     n = np.arange(1, 451)
     linger_n = linger * (1 - gamma ** n) / (1 - gamma)
     later_n = linger * (1 - gamma ** (n - 1)) / (1 - gamma) + gamma ** (n - 1) * finish
-    if form == "offset":
-        assert linger < 0 < finish
+    if form in ("offset", "potential"):
+        assert linger <= 0 < finish
         assert finish > linger_n.max() and finish >= later_n.max()
     elif form == "complete":   # lingering pays the table's wage, finishing with N left pays more, every N
         assert linger > 0.15
@@ -378,7 +378,7 @@ def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
     (dict(n_robots=0), "n_robots"), (dict(n_boxes=(3, 2)), "n_boxes"), (dict(n_boxes=11), "n_boxes"),
     (dict(robot_distance=(2.0, 12.0)), "robot_distance"), (dict(box_distance=(1.0, 5.0)), "box_distance"),
     (dict(robot_distance=5.0), "robot_distance"), (dict(time_limit_s=0), "time_limit_s"),
-    (dict(local_map="huge"), "local_map"), (dict(reward_form="potential"), "reward_form"),
+    (dict(local_map="huge"), "local_map"), (dict(reward_form="hover"), "reward_form"),
     (dict(reward_scales={"distance": 1.0}), "reward_scales"), (dict(curriculum_level=9), "curriculum_level"),
     (dict(site_radius=-1.0), "site_radius"), (dict(history_stride=0), "history_stride"),
     (dict(comm_radius=-2.0), "comm_radius"), (dict(n_box=2), "unknown option"),
@@ -449,3 +449,20 @@ def test_render_figure_and_gif(tmp_path):
         env.step(np.zeros((2, 3)))
     assert env.render() is not None
     assert env.render(tmp_path / "ep.gif").exists()
+
+
+def test_potential_form_pays_each_boxs_pull_once_on_a_constructed_move():
+    """reward_form='potential': a box pushed from 2 m to 1 m (entering the 1.5 m site) pays
+    box_position 0.5 (gamma e^-1 - e^-4) and progress 0.25 (gamma * 1 - 0) once; standing still
+    afterwards pays (gamma - 1) Phi <= 0, and box_velocity stays the table's."""
+    g, rp = 0.99, np.array([[-3.0, 0.0]])
+    b0, b1, v = np.array([[-2.0, 0.0]]), np.array([[-1.0, 0.0]]), np.array([[1.0, 0.0]])
+    t = reward_terms(rp, b1, v, True, shaping=False, reward_form="potential", box_pos_before=b0, gamma=g)
+    assert t["box_position"] == pytest.approx(0.5 * (g * math.exp(-1) - math.exp(-4)))
+    assert t["progress"] == pytest.approx(0.25 * g)
+    assert t["box_velocity"] == pytest.approx(0.1 * 0.1 * 1.0)
+    still = reward_terms(rp, b1, np.zeros((1, 2)), False, shaping=False, reward_form="potential",
+                         box_pos_before=b1, gamma=g)
+    assert still["box_position"] == pytest.approx(0.5 * (g - 1) * math.exp(-1)) and still["progress"] < 0
+    with pytest.raises(ValueError, match="box_pos_before"):
+        reward_terms(rp, b1, v, False, shaping=False, reward_form="potential")
