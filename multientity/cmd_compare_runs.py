@@ -13,6 +13,10 @@ agent-steps) it reached the threshold (``--threshold``, 90 %), whether every
 later snapshot stayed at or above it ("held"), and the lowest success after
 first reaching it. A PNG beside the table draws every seed's curve.
 Nothing is chosen or dropped: every snapshot of every run counts.
+``--training-at 25,50,200`` adds each run's training statistics at those
+iterations from its ``progress.csv`` (success over the statistics window,
+mean curriculum level, mean team return); with it, runs that were stopped
+before their first validation snapshot are listed there only.
 """
 
 from __future__ import annotations
@@ -34,6 +38,9 @@ def add_arguments(parser):
                         help="a recipe's label and its runs (training folders or validation CSVs)")
     parser.add_argument("--threshold", type=float, default=0.9, help="validation success to reach and hold")
     parser.add_argument("--out", default="runs/compare_runs.md", help="markdown file to write (PNG beside it)")
+    parser.add_argument("--training-at", default=None, metavar="IT,IT,...",
+                        help="also tabulate training success, curriculum level and return at these "
+                             "iterations (from each run's progress.csv)")
 
 
 def parse_recipe(text: str):
@@ -43,11 +50,15 @@ def parse_recipe(text: str):
     return label.strip(), [r.strip() for r in runs.split(",") if r.strip()]
 
 
-def read_curve(run) -> list[dict]:
-    """Validation rows of a run, sorted by iteration: iteration, minutes, agent_steps, success."""
+def read_curve(run, allow_empty=False) -> list[dict]:
+    """Validation rows of a run, sorted by iteration: iteration, minutes, agent_steps, success.
+
+    ``allow_empty``: a training folder without validation rows gives ``[]`` instead of an error."""
     path = pathlib.Path(run)
     if path.is_dir():
         path = path / "validation.csv"
+        if allow_empty and not path.is_file():
+            return []
     if not path.is_file():
         raise ValueError(f"{run}: no validation.csv (train with --validate-every) and not a CSV file")
     rows = []
@@ -60,9 +71,28 @@ def read_curve(run) -> list[dict]:
             except (KeyError, ValueError) as err:
                 raise ValueError(f"{path}: a row lacks iteration, time_s/training_min, agent_steps or "
                                  f"success_rate ({err})") from None
-    if not rows:
+    if not rows and not allow_empty:
         raise ValueError(f"{path}: no validation rows")
     return sorted(rows, key=lambda r: r["iteration"])
+
+
+def training_at(run, iterations) -> list[str]:
+    """One cell per iteration: 'success %, L level, R return' from the run's progress.csv (the last row
+    with that iteration, so a resumed run's replayed rows count once), '-' where the run has none."""
+    path = pathlib.Path(run) / "progress.csv"
+    if not path.is_file():
+        raise ValueError(f"{run}: no progress.csv (a training folder is needed for --training-at)")
+    with open(path, newline="") as f:
+        rows = {int(float(r["iteration"])): r for r in csv.DictReader(f)}
+    cells = []
+    for it in iterations:
+        r = rows.get(it)
+        if r is None:
+            cells.append("-")
+            continue
+        level = f", L {float(r['level_mean']):.1f}" if r.get("level_mean") not in (None, "") else ""
+        cells.append(f"{100 * float(r['success_rate']):.0f} %{level}, R {float(r['return_mean']):.0f}")
+    return cells
 
 
 def curve_stats(rows: list[dict], threshold: float) -> dict:
@@ -88,6 +118,8 @@ def _spread(values, fmt):
 
 def table(recipes: dict, threshold: float) -> list[str]:
     pct = lambda x: None if x is None else 100 * x      # noqa: E731
+    recipes = {label: {run: rows for run, rows in runs.items() if rows} for label, runs in recipes.items()}
+    recipes = {label: runs for label, runs in recipes.items() if runs}
     L = [f"| recipe | seeds | snapshots per seed | last snapshot: success % (min / median / max) | best % | "
          f"first >= {threshold:.0%}: minutes | agent-steps (M) | held >= {threshold:.0%} after | "
          f"lowest after first % |", "|---|---|---|---|---|---|---|---|---|"]
@@ -130,17 +162,34 @@ def plot(recipes: dict, threshold: float, png_path) -> str:
 def run(args) -> int:
     if not 0 < args.threshold <= 1:
         raise ValueError(f"--threshold must be in (0, 1], got {args.threshold}")
+    at = None
+    if args.training_at:
+        try:
+            at = [int(x) for x in args.training_at.split(",") if x.strip()]
+        except ValueError:
+            raise ValueError(f"--training-at: expected iterations like 25,50,200, got {args.training_at!r}") from None
+        if not at or min(at) < 1:
+            raise ValueError(f"--training-at: expected iterations >= 1, got {args.training_at!r}")
     recipes = {}
     for text in args.recipes:
         label, runs = parse_recipe(text)
-        recipes[label] = {r: read_curve(r) for r in runs}
+        recipes[label] = {r: read_curve(r, allow_empty=at is not None) for r in runs}
+    if not any(rows for runs in recipes.values() for rows in runs.values()):
+        raise ValueError("no run has validation rows")
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     png = out.with_suffix(".png")
     plot(recipes, args.threshold, png)
     L = [f"Validation success of each recipe's runs (plot: `{png.name}`); written by "
          f"`multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
+    if at:
+        L += ["Training statistics (success over the statistics window, curriculum level L, team return R) "
+              "at iterations " + ", ".join(map(str, at)) + ":", "",
+              "| recipe | run | " + " | ".join(f"it {i}" for i in at) + " |", "|---|---|" + "---|" * len(at)]
+        L += [f"| {label} | `{run}` | " + " | ".join(training_at(run, at)) + " |"
+              for label, runs in recipes.items() for run in runs]
+        L.append("")
     write_text_atomic(out, "\n".join(L))
-    print("\n".join(L[2:3 + 1 + len(recipes)]))
+    print("\n".join(L[2:L.index("", 2)]))
     print(f"outputs in {out.parent}/ ({out.name}, {png.name})")
     return 0

@@ -48,3 +48,30 @@ def test_compare_runs_writes_table_and_plot_and_rejects_bad_input(tmp_path, caps
     (tmp_path / "empty.csv").write_text("iteration,agent_steps,time_s,success_rate\n")
     with pytest.raises(ValueError, match="no validation rows"):
         read_curve(tmp_path / "empty.csv")
+
+
+def test_training_at_tabulates_progress_rows_and_lists_runs_without_validation(tmp_path):
+    """--training-at: success, level and return at the named iterations (the last row of a
+    replayed iteration counts); a run stopped before its first validation is listed there only."""
+    def progress(folder, rows):
+        folder.mkdir()
+        with open(folder / "progress.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["iteration", "success_rate", "level_mean", "return_mean"])
+            w.writeheader()
+            for it, s, lv, r in rows:
+                w.writerow({"iteration": it, "success_rate": s, "level_mean": lv, "return_mean": r})
+    progress(tmp_path / "a", [(25, 0.2, 0.1, 50.0), (50, 0.1, 0.5, 40.0), (50, 0.4, 0.9, 59.4)])
+    _write(tmp_path / "a" / "validation.csv", [0.62])
+    progress(tmp_path / "b", [(25, 0.0, 0.0, 43.0)])                   # stopped before validation
+    out = tmp_path / "t.md"
+    assert cli.main(["compare-runs", f"x={tmp_path / 'a'}", f"y={tmp_path / 'b'}", "--training-at", "25,50",
+                     "--out", str(out)]) == 0
+    text = out.read_text()
+    assert f"| x | `{tmp_path / 'a'}` | 20 %, L 0.1, R 50 | 40 %, L 0.9, R 59 |" in text
+    assert f"| y | `{tmp_path / 'b'}` | 0 %, L 0.0, R 43 | - |" in text
+    assert "| y | 1 |" not in text                                     # not in the validation table
+    for bad in ("x", "0,5", ","):
+        with pytest.raises(ValueError, match="training-at"):
+            cli.main(["compare-runs", f"x={tmp_path / 'a'}", "--training-at", bad, "--out", str(out)])
+    with pytest.raises(ValueError, match="no run has validation rows"):
+        cli.main(["compare-runs", f"y={tmp_path / 'b'}", "--training-at", "25", "--out", str(out)])
