@@ -50,7 +50,7 @@ def test_compare_runs_writes_table_and_plot_and_rejects_bad_input(tmp_path, caps
         read_curve(tmp_path / "empty.csv")
 
 
-def test_training_at_tabulates_progress_rows_and_lists_runs_without_validation(tmp_path):
+def test_training_at_tabulates_progress_rows_and_lists_runs_without_validation(tmp_path, capsys):
     """--training-at: success, level and return at the named iterations (the last row of a
     replayed iteration counts); a run stopped before its first validation is listed there only."""
     def progress(folder, rows):
@@ -70,8 +70,9 @@ def test_training_at_tabulates_progress_rows_and_lists_runs_without_validation(t
     assert f"| x | `{tmp_path / 'a'}` | 20 %, L 0.1, R 50 | 40 %, L 0.9, R 59 |" in text
     assert f"| y | `{tmp_path / 'b'}` | 0 %, L 0.0, R 43 | - |" in text
     assert "| y | 1 |" not in text                                     # not in the validation table
+    capsys.readouterr()
     for bad in ("x", "0,5", ","):
-        with pytest.raises(ValueError, match="training-at"):
-            cli.main(["compare-runs", f"x={tmp_path / 'a'}", "--training-at", bad, "--out", str(out)])
-    with pytest.raises(ValueError, match="no run has validation rows"):
-        cli.main(["compare-runs", f"y={tmp_path / 'b'}", "--training-at", "25", "--out", str(out)])
+        assert cli.main(["compare-runs", f"x={tmp_path / 'a'}", "--training-at", bad, "--out", str(out)]) == 2
+        assert "--training-at" in capsys.readouterr().err
+    assert cli.main(["compare-runs", f"y={tmp_path / 'b'}", "--training-at", "25", "--out", str(out)]) == 2
+    assert "no run has validation rows" in capsys.readouterr().err
