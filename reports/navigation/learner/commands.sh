@@ -61,3 +61,21 @@ multientity compare-runs "table's reward, bootstrapped time-outs (today), 5 M ag
 # resumable from runs/l11/concat_s1/checkpoint.npz at iteration 740):
 multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
   --validate-every 200 --iterations 2000 --seed 1 --out runs/l11/concat_s1
+
+# ---- third round (runs/l13, code of this round): value clipping, terminal time-outs to the collapse,
+# ---- loophole-free forms with value clipping, concatenation with sorted entities; seed 1 throughout ----
+R3="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --no-bootstrap-time-outs --seed 1"
+$R3 --no-use-clipped-value-loss --reward-form paper --out runs/l13/papernv_s1                              # stopped at 125
+$R3 --no-use-clipped-value-loss --reward-form complete --out runs/l13/complete_s1                         # stopped at 200
+$R3 --no-use-clipped-value-loss --reward-form potential --reward-scale distance=50 --out runs/l13/pot50_s1  # stopped at 200
+$R3 --reward-form potential --reward-scale distance=15 --out runs/l13/pot15_s1                            # stopped at 367
+$R3 --reward-form potential --reward-scale distance=30 --out runs/l13/pot30_s1                            # stopped at 384
+$R3 --reward-form complete --scale-rewards --out runs/l13/complsc_s1                                      # stopped at 290
+# round 1's paperterm_s1 and potential_s1 (terminal time-outs; ended at iteration 400) continued with this round's code:
+cp -r runs/l11/paperterm_s1 runs/l13/paperterm_s1
+multientity train navigation --out runs/l13/paperterm_s1 --resume --iterations 2000 --validate-every 100   # stopped at 887
+cp -r runs/l11/potential_s1 runs/l13/potential_s1
+multientity train navigation --out runs/l13/potential_s1 --resume --iterations 2000 --validate-every 100
+# concatenation with each robot's entities nearest first (entity_order="distance"), everything else as concat_s1:
+multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+  --validate-every 200 --iterations 2000 --seed 1 --entity-order distance --out runs/l13/concatsort_s1   # stopped at 692
