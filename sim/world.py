@@ -108,7 +108,7 @@ class World:
     ``box_pos (B, 2)``, ``box_yaw (B,)``, ``box_vel (B, 2)``, ``ball_pos (2,)``,
     ``ball_vel (2,)``. Contact bookkeeping since :meth:`clear_contacts`:
     ``contact_robot_wall (R,)``, ``contact_robot_robot (R, R)``,
-    ``contact_robot_box (R, B)`` bool.
+    ``contact_robot_box (R, B)``, ``contact_robot_ball (R,)`` bool.
     """
 
     def __init__(self, bounds=(-40.0, -40.0, 40.0, 40.0), dt=DT):
@@ -164,13 +164,13 @@ class World:
         self.boxes.append(body)
         return len(self.boxes) - 1
 
-    def add_ball(self, x, y, radius=0.25, mass=0.45, mu=0.05, elasticity=0.8):
-        """The ball: light and bouncy, rolling resistance as friction coefficient mu."""
+    def add_ball(self, x, y, radius=0.25, mass=0.45, mu=0.05, elasticity=0.8, velocity=(0.0, 0.0)):
+        """The ball: light and bouncy, rolling resistance as friction coefficient mu; ``velocity`` (2,) m/s."""
         self._check_building()
         if self.ball is not None:
             raise ValueError("the world already has a ball")
         body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0, radius))
-        body.position = (float(x), float(y))
+        body.position, body.velocity = (float(x), float(y)), (float(velocity[0]), float(velocity[1]))
         shape = pymunk.Circle(body, radius)
         shape.friction, shape.elasticity, shape.collision_type = 0.3, elasticity, BALL
         f = mu * mass * G
@@ -289,7 +289,7 @@ class World:
     def clear_contacts(self):
         """Reset the contact flags (robot-wall (R,), robot-robot (R, R), ...) before a decision."""
         R, B = len(self.robots), len(self.boxes)
-        self.contact_robot_wall = np.zeros(R, dtype=bool)
+        self.contact_robot_wall, self.contact_robot_ball = np.zeros(R, dtype=bool), np.zeros(R, dtype=bool)
         self.contact_robot_robot = np.zeros((R, R), dtype=bool)
         self.contact_robot_box = np.zeros((R, B), dtype=bool)
 
@@ -313,6 +313,8 @@ class World:
                 self.contact_robot_robot[ia, ib] = self.contact_robot_robot[ib, ia] = True
             elif kb == "box":
                 self.contact_robot_box[ia, ib] = True
+            elif kb == "ball":
+                self.contact_robot_ball[ia] = True
 
     # ---- sensing ------------------------------------------------------------------
     def occupied(self, points_w):

@@ -91,6 +91,8 @@ def _record_contacts(w):
             w.contact_robot_robot[ia, ib] = w.contact_robot_robot[ib, ia] = True
         elif kb == "box":
             w.contact_robot_box[ia, ib] = True
+        elif kb == "ball":
+            w.contact_robot_ball[ia] = True
 
 
 def reference_distance(field, points):

@@ -107,6 +107,24 @@ def test_robot_robot_contact_recorded():
     assert np.hypot(*(w.robot_pos[0] - w.robot_pos[1])) >= 0.8 - 0.05   # soft contact: a few cm
 
 
+def test_robot_ball_contact_recorded_and_ball_starts_with_its_velocity():
+    w = World(bounds=(-10, -10, 10, 10))
+    w.add_robot(0.0, 0.0, 0.0)
+    w.add_robot(0.0, 3.0, 0.0)
+    w.add_ball(2.0, 0.0, velocity=(1.5, -0.5))
+    w.finalize()
+    np.testing.assert_array_equal(w.ball_vel, [1.5, -0.5])
+    w.ball.velocity = (0.0, 0.0)
+    w._read_state()
+    w.step(5)
+    assert not w.contact_robot_ball.any()
+    w.set_velocity_commands(np.array([[2.0, 0, 0], [0, 0, 0]]))         # robot 0 drives into the ball
+    w.step(50)
+    assert w.contact_robot_ball.tolist() == [True, False] and w.ball_vel[0] > 0.5
+    w.clear_contacts()
+    assert not w.contact_robot_ball.any()
+
+
 def test_local_map_against_hand_built_map():
     # wall 1.0..1.6 m ahead, from 0.52 m right to 2.0 m left of a robot at the origin facing +x
     w = one_robot(walls=[(1.0, -0.52, 1.6, 2.0)])
@@ -237,7 +255,8 @@ def test_step_worlds_is_bit_identical_to_the_per_world_loop(monkeypatch):
         for copies in zip(batched, alone, reference, public):
             for w in copies[1:]:
                 for name in ("_state", "robot_pos", "robot_yaw", "robot_vel", "robot_omega", "box_pos", "box_yaw",
-                             "box_vel", "contact_robot_wall", "contact_robot_robot", "contact_robot_box"):
+                             "box_vel", "contact_robot_wall", "contact_robot_robot", "contact_robot_box",
+                             "contact_robot_ball"):
                     assert _same_bits(getattr(w, name), getattr(copies[0], name)), (k, name)
                 if w.ball is not None:
                     assert _same_bits(w.ball_pos, copies[0].ball_pos) and _same_bits(w.ball_vel, copies[0].ball_vel)
