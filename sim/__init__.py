@@ -6,11 +6,11 @@
     obs, reward, terminated, truncated, info = env.step(actions)      # actions (A, 2)
     venv = sim.make_vec("navigation", n_envs=16, seed=0)                # flattened agent slots
 
-Tasks: ``"navigation"``, ``"centroid"`` and ``"packing"`` (implemented), ``"soccer"``
-(named in docs/api.md, not implemented yet: ``make`` says so).
+Tasks: ``"navigation"``, ``"centroid"``, ``"packing"`` and ``"soccer"``.
 
     env = sim.make("centroid", n_robots=4, seed=0)                     # actions (A, 3) body velocity
     env = sim.make("packing", n_robots=(1, 4), n_boxes=(1, 4), seed=0)  # actions (A, 3) body velocity
+    env = sim.make("soccer", n_robots=3, n_opponents=3, seed=0, opponent="bot")   # actions (A, 3) body velocity
 """
 
 from __future__ import annotations
@@ -20,13 +20,14 @@ import inspect
 from .centroid import CentroidEnv
 from .navigation import TERRAINS, NavigationEnv
 from .packing import PackingEnv
+from .soccer import SoccerEnv
 from .vec import VecEnv
 from .world import World
 
-TASKS = {"navigation": NavigationEnv, "packing": None, "soccer": None, "centroid": CentroidEnv}
-TASKS["packing"] = PackingEnv
+TASKS = {"navigation": NavigationEnv, "packing": PackingEnv, "soccer": SoccerEnv, "centroid": CentroidEnv}
 
-__all__ = ["make", "make_vec", "TASKS", "TERRAINS", "CentroidEnv", "NavigationEnv", "VecEnv", "World"]
+__all__ = ["make", "make_vec", "TASKS", "TERRAINS", "CentroidEnv", "NavigationEnv", "PackingEnv", "SoccerEnv",
+           "VecEnv", "World"]
 
 
 def _task_class(task):

@@ -16,6 +16,7 @@ from .world import ROBOT_SIZE, local_map_offsets
 
 
 GOAL_EDGE, GOAL_FILL = "black", "gold"      # goals: outlined disks that fill when reached (no robot colour)
+SOCCER_TEAMS = ("tab:blue", "tab:purple")   # soccer: the learning team, the opponents
 
 
 def robot_colour(k):
@@ -23,14 +24,18 @@ def robot_colour(k):
     return ("C0", "C1", "C4", "C5", "C6", "C7", "C8", "C9")[k % 8]
 
 
-def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1, trails=None):
+def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1, trails=None, colours=None,
+         goal_radius=0.5, goal_colours=None):
     """Draw a World's walls, robots (heading tick), boxes, ball and goals on a matplotlib Axes.
 
     ``goals (G, 2)`` m with ``reached (G,)`` bool are drawn as 0.5 m disks,
     outlined while open and filled once reached; ``trails``: an optional
     ``(T, R, 2)`` array of each robot's recent positions (m, oldest first),
     drawn as a line that fades into the past; ``show_map`` = a robot index
-    draws that robot's local-map points. Axes in metres, world frame.
+    draws that robot's local-map points. ``colours``: one matplotlib colour
+    per robot (default :func:`robot_colour`); ``goal_colours``: one per goal,
+    drawn as a tinted disk of ``goal_radius`` m outlined in it (soccer's goals).
+    Axes in metres, world frame.
     """
     from matplotlib.collections import LineCollection
     from matplotlib.colors import to_rgba
@@ -38,10 +43,14 @@ def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1
     snap = world.snapshot() if snap is None else snap
     for (x0, y0, x1, y1) in world.walls:
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.35"))
-    if goals is not None:
+    colour = robot_colour if colours is None else colours.__getitem__
+    if goals is not None and goal_colours is not None:
+        for g, c in zip(goals, goal_colours):
+            ax.add_patch(Circle(g, goal_radius, facecolor=to_rgba(c, 0.2), edgecolor=c, lw=2, zorder=2))
+    elif goals is not None:
         reached = np.zeros(len(goals), bool) if reached is None else reached
         for g, r in zip(goals, reached):
-            ax.add_patch(Circle(g, 0.5, facecolor=GOAL_FILL if r else "white", edgecolor=GOAL_EDGE, lw=1.5,
+            ax.add_patch(Circle(g, goal_radius, facecolor=GOAL_FILL if r else "white", edgecolor=GOAL_EDGE, lw=1.5,
                                 zorder=2))
 
     def box(c, yaw, w, h, **kw):
@@ -51,12 +60,12 @@ def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1
         T = len(trails)
         for k in range(trails.shape[1]):
             seg = np.stack([trails[:-1, k], trails[1:, k]], axis=1)                # (T-1, 2, 2)
-            rgba = np.tile(to_rgba(robot_colour(k)), (T - 1, 1))
+            rgba = np.tile(to_rgba(colour(k)), (T - 1, 1))
             rgba[:, 3] = np.linspace(0.05, 0.8, T - 1)                          # fades into the past
             ax.add_collection(LineCollection(seg, colors=rgba, linewidths=2, zorder=3))
     for k, (p, th) in enumerate(zip(snap["robot_pos"], snap["robot_yaw"])):
-        ax.add_patch(Circle(p, 0.55, facecolor="none", edgecolor=robot_colour(k), lw=1.2, zorder=4))
-        box(p, th, *ROBOT_SIZE, color=robot_colour(k), zorder=4)
+        ax.add_patch(Circle(p, 0.55, facecolor="none", edgecolor=colour(k), lw=1.2, zorder=4))
+        box(p, th, *ROBOT_SIZE, color=colour(k), zorder=4)
         ax.plot(*np.stack([p, p + 0.6 * np.array([np.cos(th), np.sin(th)])]).T, color="k", lw=1, zorder=5)
     for p, th in zip(snap["box_pos"], snap["box_yaw"]):
         box(p, th, 0.5, 0.5, color="tab:brown", zorder=3)
@@ -73,6 +82,12 @@ def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1
 
 def _legend(ax, n_robots, goals, marks):
     from matplotlib.lines import Line2D
+    if marks == "soccer":                   # goals[k] is defended by the team of colour SOCCER_TEAMS[k]
+        h = [Line2D([], [], color=c, marker="s", ls="-", lw=2, ms=7, label=f"{name} (goal it defends: ring)")
+             for name, c in zip(("learning team", "opponents"), SOCCER_TEAMS)]
+        h.append(Line2D([], [], color="orange", marker="o", ls="none", ms=8, label="ball"))
+        ax.legend(handles=h, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8, frameon=False)
+        return
     h = [Line2D([], [], color=robot_colour(k), marker="s", ls="-", lw=2, ms=7, label=f"robot {k} (trail)")
          for k in range(min(n_robots, 4))]
     if n_robots > 4:
@@ -87,7 +102,7 @@ def _legend(ax, n_robots, goals, marks):
 
 
 def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=None, title=None,
-             max_frames=90, dpi=80, trail_s=3.0, marks=None):
+             max_frames=90, dpi=80, trail_s=3.0, marks=None, colours=None, goal_radius=0.5, goal_colours=None):
     """Animate snapshots (list of :meth:`sim.world.World.snapshot` dicts, ``fps`` per second of sim time) into a GIF.
 
     ``reached_seq`` is a list (one per snapshot) of (G,) bool; ``extent`` =
@@ -96,7 +111,8 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
     the last ``trail_s`` seconds of each robot as a fading trail, a legend,
     and the clock and goals reached in the title. ``marks="centroid"`` draws
     the robots' centroid (+) and its target (``goals[0]``, a star) instead of
-    goal disks. At most ``max_frames`` frames (evenly subsampled, played in
+    goal disks; ``marks="soccer"`` a team legend (``colours``, ``goal_radius``,
+    ``goal_colours`` as in :func:`draw`). At most ``max_frames`` frames (evenly subsampled, played in
     real time). Written atomically (temp file + os.replace). Returns the path.
     """
     import matplotlib.pyplot as plt
@@ -121,14 +137,15 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
         ax.clear()
         reached = None if reached_seq is None else reached_seq[k]
         draw(world, ax, snaps[k], None if marks == "centroid" else goals, reached,
-             trails=track[max(0, k - n_trail):k + 1])
+             trails=track[max(0, k - n_trail):k + 1], colours=colours, goal_radius=goal_radius,
+             goal_colours=goal_colours)
         head = f"{title}   " if title else ""
         if marks == "centroid":
             c = snaps[k]["robot_pos"].mean(0)
             ax.plot(*c, marker="+", color="k", ms=14, mew=2.5, zorder=6)
             ax.plot(*goals[0], marker="*", color="crimson", ms=16, zorder=6)
             head += f"centroid error {np.linalg.norm(c - goals[0]):.2f} m   "
-        elif goals is not None:
+        elif goals is not None and marks != "soccer":
             n = int(np.sum(reached)) if reached is not None else 0
             head += f"goals {n}/{len(goals)}   "
         ax.set_title(f"{head}t = {k / fps:.1f} s")

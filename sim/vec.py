@@ -3,7 +3,8 @@
 ``N = n_envs * max_agents`` agent slots; env ``e`` owns slots
 ``e*max_agents ... (e+1)*max_agents - 1``. ``obs["agent_mask"] (N,)`` marks
 slots holding a live robot. Entity axes are padded to the maximum over the
-batch at this step (or, with ``fixed_entity_pad``, neighbours to
+batch at this step (or, with ``fixed_entity_pad``, to the task's
+``max_entities`` per category if it has one, else neighbours to
 ``max_agents - 1`` and every other category to the task's ``max_goals``).
 Ended episodes reset automatically; ``info["final_obs"]`` holds their last
 observation, ``info["episodes"]`` one metrics dict per ended episode.
@@ -34,8 +35,8 @@ class VecEnv:
         self.action_dim, self.local_dim = e0.action_dim, e0.local_dim
         self.entity_dims = dict(e0.entity_dims)
         self.fixed_entity_pad = bool(fixed_entity_pad)
-        self._max_entities = {c: (self.max_agents - 1 if c == "neighbors" else getattr(e0, "max_goals", 0))
-                              for c in self.entity_dims}
+        self._max_entities = getattr(e0, "max_entities", None) or {    # a task's own, or these:
+            c: (self.max_agents - 1 if c == "neighbors" else getattr(e0, "max_goals", 0)) for c in self.entity_dims}
         self._obs = None                  # the batch observation last returned (None before reset)
         # Tasks that can step and observe all their envs at once (NavigationEnv.step_batch,
         # .observe_batch) are stepped in one pass, without per-env observations.

@@ -25,10 +25,8 @@ def nav(**kw):
 
 
 # ---- make / options ---------------------------------------------------------------
-def test_make_rejects_unknown_and_unimplemented_tasks_and_options():
-    for t in ("soccer",):
-        with pytest.raises(ValueError, match="not implemented yet"):
-            sim.make(t)
+def test_make_rejects_unknown_tasks_and_options():
+    assert all(cls is not None for cls in sim.TASKS.values())          # every task is implemented
     with pytest.raises(ValueError, match="unknown task 'golf'"):
         sim.make("golf")
     with pytest.raises(ValueError, match="unknown option.*'n_robot'"):
