@@ -194,7 +194,8 @@ class SoccerEnv:
         rng = np.random.default_rng(self._rng.integers(2 ** 63))
         R = int(rng.integers(self.robot_range[0], self.robot_range[1] + 1))
         O = int(rng.integers(self.opponent_range[0], self.opponent_range[1] + 1))
-        side = float(rng.choice([-1.0, 1.0])) if self.defend_side == "random" else SIDES[self.defend_side]
+        coin = float(rng.choice([-1.0, 1.0]))                # drawn always: a fixed side keeps the stream
+        side = coin if self.defend_side == "random" else SIDES[self.defend_side]
         speed, angle = rng.uniform(*self.ball_speed), rng.uniform(-np.pi, np.pi)
         bot_seed = int(rng.integers(2 ** 63))
         (p, y), (q, z) = line_up(R, side), line_up(O, -side)

@@ -25,14 +25,15 @@ Finishing beats lingering with these scales. A team that keeps the ball at
 rest just outside the goal disk (``d`` = 1 m, a scored ball is within 1 m)
 earns at most ``0.25 * 0.1 * exp(-1)`` = 0.0092 per decision (the velocity
 term is zero at rest, and on average zero while circling or shuffling: it
-integrates to the change of ``-d``), so over all 449 decisions a 45 s match
-can have left it earns at most 4.13 < 5, the win. With discount ``gamma``
+integrates to the change of ``-d``), so over the 450 decisions of a whole
+45 s match it earns at most 4.14 < 5, the win. With discount ``gamma``,
 scoring now also beats lingering first and scoring later as long as
-``0.0092 / (1 - gamma) < 5``, i.e. for ``gamma < 0.9982`` (PPO's 0.99: the
-discounted wage of lingering forever is 0.92). ``tests/test_sim_soccer.py``
-checks both on a constructed state for every number of decisions left, so no
-loophole-closing reward form is needed here (navigation's and packing's exist
-because their dense terms are 5-50x larger relative to the termination).
+``0.0092 / (1 - gamma) < 5``, i.e. for ``gamma`` below about 0.998 (at PPO's
+0.99 the discounted wage of lingering forever is 0.92).
+``tests/test_sim_soccer.py`` checks both on a constructed state for every
+number of decisions left, so no loophole-closing reward form is needed here
+(navigation's and packing's exist because their per-decision wages are about
+25 times larger relative to their termination rewards).
 """
 
 from __future__ import annotations

@@ -46,7 +46,8 @@ def test_registered_and_kick_off_lines_up_both_teams_with_the_ball_moving_at_the
         R, O = env.n_agents, env.n_opponents
         assert 1 <= R <= 3 and 0 <= O <= 3 and ws["team"].shape == (R, 6) and ws["opponents"].shape == (O, 6)
         sign = np.sign(ws["defend_goal"][0])
-        assert ws["defend_goal"].tolist() == [sign * GOAL_X, 0.0] and ws["attack_goal"].tolist() == [-sign * GOAL_X, 0.0]
+        assert ws["defend_goal"].tolist() == [sign * GOAL_X, 0.0]
+        assert ws["attack_goal"].tolist() == [-sign * GOAL_X, 0.0]
         # a row 2 m apart in front of its own goal, facing the other end
         np.testing.assert_allclose(ws["team"][:, 0], sign * LINE_X)
         np.testing.assert_allclose(np.diff(ws["team"][:, 1]), 2.0)
@@ -291,7 +292,9 @@ def test_world_state_is_the_world_frame_state_of_each_side():
     env.reset()
     env.step(np.array([[1.0, 0.5, 0.3], [0.0, 0.0, -1.0]]))
     w, ws, theirs = env.world, env.world_state(), env.world_state("opponents")
-    np.testing.assert_array_equal(ws["team"], np.column_stack([w.robot_pos, w.robot_yaw, w.robot_vel, w.robot_omega])[:2])
+    rows = np.column_stack([w.robot_pos, w.robot_yaw, w.robot_vel, w.robot_omega])
+    np.testing.assert_array_equal(ws["team"], rows[:2])
+    np.testing.assert_array_equal(ws["opponents"], rows[2:])
     np.testing.assert_array_equal(ws["opponents"], theirs["team"])
     np.testing.assert_array_equal(ws["ball"], np.r_[w.ball_pos, w.ball_vel])
     assert theirs["defend_goal"].tolist() == ws["attack_goal"].tolist() and ws["ball"].shape == (4,)
@@ -519,6 +522,16 @@ def test_the_bot_roles_and_its_keeper_stands_between_ball_and_goal():
     u = (ball - goal) / np.hypot(*(ball - goal))
     k = keeper - goal
     assert abs(u[0] * k[1] - u[1] * k[0]) < 0.3 and 1.2 < np.dot(u, k) < 2.0
+
+
+def test_two_iteration_training_run_on_soccer_against_the_bot(tmp_path):
+    from rl import PPOConfig, train
+    venv = sim.make_vec("soccer", n_envs=2, seed=0, n_robots=(1, 2), n_opponents=(0, 2), opponent="bot",
+                        time_limit_s=1.0)
+    cfg = PPOConfig(num_steps_per_env=8, num_learning_epochs=1, num_mini_batches=2)
+    net = dict(encoder_hidden=(8,), encoder_out=4, policy_hidden=(16,), value_hidden=(16,))
+    train(venv, tmp_path, iterations=2, config=cfg, network=net, seed=0, verbose=False, plot=False)
+    assert (tmp_path / "policy.npz").exists() and len((tmp_path / "progress.csv").read_text().splitlines()) == 3
 
 
 def test_render_figure_and_gif(tmp_path):
