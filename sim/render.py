@@ -28,7 +28,7 @@ def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1
          goal_radius=0.5, goal_colours=None):
     """Draw a World's walls, robots (heading tick), boxes, ball and goals on a matplotlib Axes.
 
-    ``goals (G, 2)`` m with ``reached (G,)`` bool are drawn as 0.5 m disks,
+    ``goals (G, 2)`` m with ``reached (G,)`` bool are drawn as ``goal_radius`` m disks,
     outlined while open and filled once reached; ``trails``: an optional
     ``(T, R, 2)`` array of each robot's recent positions (m, oldest first),
     drawn as a line that fades into the past; ``show_map`` = a robot index
@@ -112,8 +112,8 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
     and the clock and goals reached in the title. ``marks="centroid"`` draws
     the robots' centroid (+) and its target (``goals[0]``, a star) instead of
     goal disks; ``marks="soccer"`` a team legend (``colours``, ``goal_radius``,
-    ``goal_colours`` as in :func:`draw`). At most ``max_frames`` frames (evenly subsampled, played in
-    real time). Written atomically (temp file + os.replace). Returns the path.
+    ``goal_colours`` as in :func:`draw`). At most ``max_frames`` frames
+    (evenly subsampled, played in real time). Written atomically (temp file + os.replace). Returns the path.
     """
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
