@@ -272,7 +272,9 @@ def run(args) -> int:
         env_options.setdefault("reward_form", "paper")          # stored, so evaluation rebuilds the same reward
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     if args.task == "packing":
-        env_options.setdefault("reward_form", "paper")
+        # the potential form: loophole-free, and it learns (three seeds in reports/packing/README.md);
+        # the table's form learned and then lingered (reports/packing/first_run/)
+        env_options.setdefault("reward_form", "potential")
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)

@@ -186,7 +186,8 @@ def test_train_packing_stores_its_task_options(tmp_path):
                      "--num-mini-batches", "2", "--num-learning-epochs", "1", "--robots", "1-2", "--boxes", "2",
                      "--out", str(out)]) == 0
     opts = json.loads((out / "run.json").read_text())["env_options"]
-    assert opts["n_boxes"] == 2 and opts["curriculum"] is True and opts["reward_form"] == "paper"
+    assert opts["n_boxes"] == 2 and opts["curriculum"] is True and opts["reward_form"] == "potential"
+    assert opts["reward_gamma"] == 0.99
     assert (out / "policy.npz").is_file()
 
 

@@ -79,3 +79,17 @@ multientity train navigation --out runs/l13/potential_s1 --resume --iterations 2
 # concatenation with each robot's entities nearest first (entity_order="distance"), everything else as concat_s1:
 multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
   --validate-every 200 --iterations 2000 --seed 1 --entity-order distance --out runs/l13/concatsort_s1   # stopped at 692
+# (logs copied to reports/navigation/learner/round3/<name>/; potential_s1 stopped at the end of the session)
+L3=reports/navigation/learner/round3
+multientity compare-runs "table's reward, bootstrapped (round 2)=$L/paper_s1" \
+  "table's reward, terminal=$L3/paperterm_s1" "table's reward, terminal, no value clipping=$L3/papernv_s1" \
+  "complete, terminal, no value clipping=$L3/complete_s1" "complete, terminal, reward scaling=$L3/complsc_s1" \
+  "potential x10, terminal, no value clipping=$L3/pot50_s1" "potential x3, terminal=$L3/pot15_s1" \
+  "potential x6, terminal=$L3/pot30_s1" "potential, terminal=$L3/potential_s1" \
+  "concat, index order=$L/concat_s1" "concat, nearest first=$L3/concatsort_s1" \
+  --training-at 25,50,90,200,400,600 --out $L3/recipes.md
+# the mean action against sampled actions on the validation episodes:
+python reports/diagnostics/deterministic_vs_sampled.py runs/l13/packpb_s0:300 runs/l13/packpb_s0:400 runs/l11/paper_s2:1400 \
+  runs/l11/paper_s2:1600 runs/l13/potential_s1:500 runs/l13/potential_s1:600 runs/l13/paperterm_s1:700 runs/l13/paperterm_s1:800
+python reports/diagnostics/deterministic_vs_sampled.py --all runs/l11/paper_s1 runs/l11/paper_s2
+# (both outputs in $L3/deterministic_vs_sampled.txt)

@@ -1,0 +1,6 @@
+# Packing reward and time-out probes (seed 0 unless named), each stopped by hand once clearly behind:
+multientity train packing --reward-form complete --no-bootstrap-time-outs --iterations 1500 --validate-every 100 --seed 0 --out runs/l13/packc_s0   # stopped at 185
+multientity train packing --reward-form complete --no-bootstrap-time-outs --iterations 1500 --validate-every 100 --seed 1 --out runs/l13/packc_s1   # stopped at 186
+multientity train packing --reward-form offset --no-bootstrap-time-outs --iterations 1500 --validate-every 100 --seed 0 --out runs/l13/packo_s0     # stopped at 295
+multientity train packing --reward-form paper --no-bootstrap-time-outs --iterations 1500 --validate-every 100 --seed 0 --out runs/l13/packpt_s0     # stopped at 226
+multientity train packing --reward-form potential --no-bootstrap-time-outs --iterations 1500 --validate-every 100 --seed 0 --out runs/l13/packp_s0  # stopped at 226
