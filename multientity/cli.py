@@ -42,6 +42,7 @@ SUBCOMMANDS = {
     "compare-runs": "multientity.cmd_compare_runs",
     "gradcheck": "multientity.cmd_gradcheck",
     "baseline": "multientity.cmd_baseline",
+    "saliency": "multientity.cmd_saliency",
 }
 
 

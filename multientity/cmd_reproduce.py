@@ -1,5 +1,7 @@
-"""``multientity reproduce navigation``: the navigation report, from the
-shipped checkpoints, beside the paper's numbers.
+"""``multientity reproduce navigation|packing``: a report from the shipped
+checkpoints, beside the paper's numbers. Each report has its own options
+(``multientity reproduce packing --help``); packing's lives in
+``multientity/cmd_reproduce_packing.py``.
 
     multientity reproduce navigation                   # runs/reproduce_navigation/navigation.md (+ navigation/)
     multientity reproduce navigation --episodes 20     # a quick look
@@ -32,13 +34,23 @@ from multientity.cli import report_folder
 from multientity.evaluation import make_agent, run_episodes, summarize
 from rl import load_policy
 
-HELP = "regenerate a report (navigation) from the shipped checkpoints, beside the paper's numbers"
+HELP = "regenerate a report (navigation, packing) from the shipped checkpoints, beside the paper's numbers"
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PAPER_NAV = {"gee": (0.967, 20.3), "concat": (0.864, 22.7)}
 
 
 def add_arguments(parser):
-    parser.add_argument("what", choices=("navigation",), help="which report")
+    from multientity import cmd_reproduce_packing
+    reports = parser.add_subparsers(dest="what", metavar="REPORT", required=True)
+    nav_help = ("the navigation report: GEE vs concatenation vs the greedy baseline on the cross-corridor test, "
+                "zero-shot scaling, dead-end and blocked-waypoint GIFs")
+    nav = reports.add_parser("navigation", help=nav_help, description=nav_help)
+    _navigation_arguments(nav)
+    pack = reports.add_parser("packing", help=cmd_reproduce_packing.HELP, description=cmd_reproduce_packing.HELP)
+    cmd_reproduce_packing.add_arguments(pack)
+
+
+def _navigation_arguments(parser):
     parser.add_argument("--episodes", type=int, default=200, help="episodes per cross-corridor evaluation")
     parser.add_argument("--zero-shot-episodes", type=int, default=100, help="episodes per zero-shot setting")
     parser.add_argument("--seed", type=int, default=1000)
@@ -113,6 +125,9 @@ def _shaping(agent_path: str = None, opts: dict = None) -> str:
 
 
 def run(args) -> int:
+    if args.what == "packing":
+        from multientity import cmd_reproduce_packing
+        return cmd_reproduce_packing.run(args)
     t_start = time.perf_counter()
     out = pathlib.Path(report_folder(args, "runs/reproduce_navigation", ROOT / "reports"))
     media = out / "navigation"
