@@ -132,6 +132,27 @@ WRONG = [
         "06-relative-heading-reversed", "06_hub.py", 0, 'print("neighbours_to_entities: all checks passed")',
         "exercise (neighbours_to_entities): x[0], robot 4",
         edits=(("dyaw = other[2] - ego_state[2]", "dyaw = ego_state[2] - other[2]"),)),
+    # 07: saliency with the layers' backward
+    WrongImplementation(
+        "07-saliency-routing-ignores-the-mask", "07_packing_saliency.py", 0, "check_saliency(my_saliency)",
+        "exercise (my_saliency): boxes S of the padded entities",
+        edits=(("won = (hm == g[:, None, :]) & mask[:, :, None]", "won = h == h.max(axis=1)[:, None, :]"),)),
+    WrongImplementation(
+        "07-saliency-norm-of-the-summed-gradient", "07_packing_saliency.py", 0, "check_saliency(my_saliency)",
+        "exercise (my_saliency): boxes S vs ActorCritic.saliency (rows without ties)",
+        code="""
+            h = enc.mlp.forward(x.reshape(B * K, d)).reshape(B, K, -1)
+            hm = np.where(mask[:, :, None], h, -np.inf)
+            won = (hm == hm.max(axis=1)[:, None, :]) & mask[:, :, None]
+            share = won / np.maximum(won.sum(axis=1, keepdims=True), 1)
+            dx = enc.mlp.backward(share.reshape(B * K, -1), param_grads=False).reshape(B, K, d)
+            sq = (dx ** 2).sum(axis=2)                    # one backward with every channel at once
+        """),
+    WrongImplementation(
+        "07-saliency-first-argmax-wins", "07_packing_saliency.py", 0, "check_saliency(my_saliency)",
+        "exercise (my_saliency): boxes S at two identical entities",
+        edits=(("share = won / np.maximum(won.sum(axis=1, keepdims=True), 1)",
+                "share = ((np.cumsum(won, axis=1) == 1) & won).astype(float)"),)),
 ]
 
 
