@@ -33,6 +33,13 @@ def add_arguments(parser):
     parser.add_argument("--out", default=None, help="PNG (default runs/saliency_<checkpoint>_seed<S>.png)")
 
 
+def _count(text, option):
+    counts = parse_counts(text, option)
+    if len(counts) != 1:
+        raise ValueError(f"{option} must be one number (one episode), got {text!r}")
+    return counts[0]
+
+
 def _moments(text, T, dt):
     try:
         ts = [float(x) for x in text.split(",")]
@@ -48,7 +55,7 @@ def _moments(text, T, dt):
 
 def run(args) -> int:
     from multientity import packing_saliency
-    (R,), (B,) = parse_counts(args.robots, "--robots"), parse_counts(args.boxes, "--boxes")
+    R, B = _count(args.robots, "--robots"), _count(args.boxes, "--boxes")
     if R < 2:
         raise ValueError("--robots must be >= 2: a lone robot has no neighbours to attend to")
     if not args.time_limit > 0:

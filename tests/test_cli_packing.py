@@ -135,7 +135,8 @@ def test_saliency_command_renders_a_figure(tmp_path, capsys, policy):
     for argv, message in (([str(tmp_path / "none.npz"), "--seed", "0"], "CHECKPOINT: no packing checkpoint"),
                           ([policy, "--seed", "0", "--robots", "1"], "--robots must be >= 2"),
                           ([policy, "--seed", "0", "--moments", "1,2"], "--moments must be three times"),
-                          ([policy, "--seed", "0", "--boxes", "0"], "--boxes must lie in 1..10")):
+                          ([policy, "--seed", "0", "--boxes", "0"], "--boxes must lie in 1..10"),
+                          ([policy, "--seed", "0", "--boxes", "2-4"], "--boxes must be one number")):
         assert message in _error_line(capsys, ["saliency"] + argv), argv
 
 
