@@ -23,6 +23,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -93,15 +94,32 @@ class Linear(Module):
         return y
 
     # y = x W^T + b  =>  dL/dx = dy W,  dL/dW = dy^T x,  dL/db = sum_n dy_n
-    # input_grad=False skips dL/dx where nobody needs it (a first layer fed by data).
+    # input_grad=False skips dL/dx where nobody needs it (a first layer fed by data);
+    # input_cols (a slice) computes only those columns of dL/dx, dy W[:, cols]
+    # (the actor-critic's heads need dL/dfeatures only for the encoder features).
     # ((x^T dy)^T and 1^T dy are ~5 % faster here but round differently, which
     # would break bit-reproduction of the shipped training runs.)
-    def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True):
+    def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True,
+                 input_cols: slice | None = None):
         x = self.cache
         if param_grads:
             self.grads["weight"] += dout.T @ x
             self.grads["bias"] += dout.sum(axis=0)
-        return dout @ self.params["weight"] if input_grad else None
+        if not input_grad:
+            return None
+        w = self.params["weight"]
+        return dout @ (w if input_cols is None else w[:, input_cols])
+
+
+@functools.lru_cache(maxsize=64)
+def _zeros_row(width: int, dtype) -> np.ndarray:
+    """A read-only ``(width,)`` row of zeros: ``np.minimum(z, row)`` broadcasts it over
+    the rows of ``z``. Same values as ``np.minimum(z, 0)`` (the minimum is exact), but
+    NumPy 2.4 has no SIMD loop for a scalar operand of minimum/maximum: on this machine
+    (float32, (704, 128)) the scalar form took ~0.12 ms against ~0.05 ms for the row."""
+    row = np.zeros(width, dtype=dtype)
+    row.setflags(write=False)
+    return row
 
 
 class ELU:
@@ -126,7 +144,7 @@ class ELU:
         self.cache = None
 
     def forward(self, z: np.ndarray) -> np.ndarray:
-        e = np.minimum(z, 0)
+        e = np.minimum(z, _zeros_row(z.shape[-1], z.dtype))   # = min(z, 0), see _zeros_row
         np.exp(e, out=e)                     # e = exp(min(z, 0)) = elu'(z)
         out = e - 1
         np.maximum(z, out, out=out)
@@ -212,11 +230,13 @@ class MLP(Module):
             x = layer.forward(x)
         return x
 
-    # Chain rule, last layer first. input_grad=False: the first layer skips dL/dx (returns None).
-    def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True):
+    # Chain rule, last layer first. input_grad=False: the first layer skips dL/dx (returns None);
+    # input_cols (a slice of the input features): only those columns of dL/dx.
+    def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True,
+                 input_cols: slice | None = None):
         for layer in reversed(self.layers[1:]):
             dout = layer.backward(dout, param_grads)
-        return self.layers[0].backward(dout, param_grads, input_grad)
+        return self.layers[0].backward(dout, param_grads, input_grad, input_cols)
 
 
 # ----------------------------------------------------------------------------

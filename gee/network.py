@@ -21,15 +21,17 @@ Conventions
 
 Permutation invariance and bit-exactness
 ----------------------------------------
-The per-entity MLP runs as one matmul over the ``B*K`` rows. On this kind of
-machine (OpenBLAS, checked by ``tests/test_gee_invariance.py``) a row's
-result does not depend on its position for a fixed row count, so permuting
-entities permutes the rows exactly: outputs and input gradients are *bit for
-bit* the same (the max itself is exact). Two things agree only to rounding
-(a few ulps, tested at 1e-12 relative): parameter gradients, which sum over
-entities in a different order, and anything after adding padding rows, which
-changes the row count and so the BLAS blocking. Masked (padding) rows are
-computed but excluded from the max and receive exactly zero gradient.
+The per-entity MLP runs as one matmul over the rows of the real entities:
+all ``B*K`` rows when every slot is real, otherwise only the masked-in ones
+(gathered entity-major; padding rows are never computed and get exactly zero
+gradient; ``tests/test_gee_live_rows.py`` checks this against the dense
+computation on every slot). On this kind of machine (OpenBLAS, checked by
+``tests/test_gee_invariance.py``) a row's result does not depend on its
+position for a fixed row count, so permuting entities permutes the rows
+exactly: outputs and input gradients are *bit for bit* the same (the max
+itself is exact). Parameter gradients agree only to rounding (a few ulps,
+tested at 1e-12 relative): they sum over entities in a different order.
+Masked padding added to a batch leaves the rows that are computed unchanged.
 """
 
 from __future__ import annotations
@@ -105,24 +107,56 @@ class GlobalEntityEncoder(Module):
         self.pool = MaskedMaxPool()
         self.register_child("mlp", self.mlp)
         self._shape = None
+        self._rows = None            # (live, src, h, g) of the live-rows path, None for the dense one
 
     def forward(self, x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         x, mask = _check_entities(x, mask, self.in_dim, self.dtype)
         B, K, d = x.shape
         self._shape = (B, K, d)
-        h = self.mlp.forward(x.reshape(B * K, d)).reshape(B, K, self.out_dim)
-        return self.pool.forward(h, mask)
+        if K == 0 or mask.all():
+            self._rows = None
+            h = self.mlp.forward(x.reshape(B * K, d)).reshape(B, K, self.out_dim)
+            return self.pool.forward(h, mask)
+        # Live rows only: phi runs on the R real entities, gathered entity-major
+        # (k, then b), and its outputs are scattered into a (K, B, H) layout whose
+        # padding is -inf, which the max never picks; a row with no real entity
+        # pools to 0. Entity-major makes every slice h[k] a contiguous (B, H)
+        # block, so the max and the tie counts are reductions over the leading axis.
+        live = np.flatnonzero(mask.T)                     # k * B + b of the real entities
+        src = (live % B) * K + live // B                  # the same entities in x's b * K + k rows
+        h = np.full((K * B, self.out_dim), -np.inf, dtype=self.dtype)
+        h[live] = self.mlp.forward(x.reshape(B * K, d)[src])
+        h = h.reshape(K, B, self.out_dim)
+        g = h.max(axis=0)
+        g[~mask.any(axis=1)] = 0
+        self._rows = (live, src, h, g)
+        return g
 
     # g = maxpool(phi(x)):  dx = phi'^T (maxpool'^T dg), entity by entity.
     # input_grad=False: parameter gradients only, returns None (training needs no dx).
+    # Live rows: the pool's gradient (MaskedMaxPool's rule: the entities attaining
+    # the max share dg; padding, at -inf, never does) is gathered at the real
+    # entities, carried back through phi, and dx is scattered back (0 at padding).
     def backward(self, dg: np.ndarray, param_grads: bool = True, input_grad: bool = True):
         B, K, d = self._shape
         dg = np.asarray(dg, dtype=self.dtype)
         if dg.shape != (B, self.out_dim):
             raise ValueError(f"dg must have shape {(B, self.out_dim)}, got {dg.shape}")
-        dh = self.pool.backward(dg)
-        dx = self.mlp.backward(dh.reshape(B * K, self.out_dim), param_grads, input_grad)
-        return None if dx is None else dx.reshape(B, K, d)
+        if self._rows is None:
+            dh = self.pool.backward(dg)
+            dx = self.mlp.backward(dh.reshape(B * K, self.out_dim), param_grads, input_grad)
+            return None if dx is None else dx.reshape(B, K, d)
+        live, src, h, g = self._rows
+        winners = h == g                                  # (K, B, H)
+        n_ties = winners.sum(axis=0)                      # (B, H), 0 for empty rows
+        share = dg / np.maximum(n_ties, 1).astype(dg.dtype)
+        dh = (winners * share).reshape(K * B, self.out_dim)[live]
+        dx_live = self.mlp.backward(dh, param_grads, input_grad)
+        if dx_live is None:
+            return None
+        dx = np.zeros((B * K, d), dtype=self.dtype)
+        dx[src] = dx_live
+        return dx.reshape(B, K, d)
 
 
 class ConcatEncoder(Module):
@@ -305,13 +339,17 @@ class ActorCritic(Module):
 
         dz = np.concatenate([grad_of("alpha", (B, m)) * expit(z_alpha),
                              grad_of("beta", (B, m)) * expit(z_beta)], axis=1)
-        dfeat = self.policy.backward(dz, param_grads)
-        if with_value:
-            dfeat += self.value.backward(grad_of("value", (B,))[:, None], param_grads)
+        # Without input gradients nobody needs dL/dlocal: the heads' first layers
+        # then compute only the encoder features' columns of dfeatures.
         offsets = np.cumsum([0] + widths)
-        dinputs = {"local": dfeat[:, :offsets[1]]}
+        start = 0 if input_grads else int(offsets[1])
+        cols = None if input_grads else slice(start, None)
+        dfeat = self.policy.backward(dz, param_grads, input_cols=cols)
+        if with_value:
+            dfeat += self.value.backward(grad_of("value", (B,))[:, None], param_grads, input_cols=cols)
+        dinputs = {"local": dfeat[:, :offsets[1]]} if input_grads else {}
         for j, (c, enc) in enumerate(self.encoders.items(), start=1):
-            dinputs[c] = enc.backward(dfeat[:, offsets[j]:offsets[j + 1]], param_grads, input_grads)
+            dinputs[c] = enc.backward(dfeat[:, offsets[j] - start:offsets[j + 1] - start], param_grads, input_grads)
         return dinputs if input_grads else None
 
     # -- sensitivity analysis --------------------------------------------------

@@ -36,14 +36,34 @@ class Adam:
         b1, b2 = self.betas
         self.t += 1
         c1, c2 = 1 - b1 ** self.t, 1 - b2 ** self.t
+        # The same operations in the same order as the expressions
+        #   m = b1 m + (1 - b1) g;  v = b2 v + ((1 - b2) g) g;  p -= ((lr / c1) m) / (sqrt(v / c2) + eps)
+        # (so bit for bit the same), with two scratch arrays per parameter instead of six temporaries.
+        step = self.lr / c1
         for k, p in self.params.items():
             g = grads[k]
             m, v = self.m[k], self.v[k]
+            if g.dtype != p.dtype:          # mixed precision: the plain expressions (their casts)
+                m *= b1
+                m += (1 - b1) * g
+                v *= b2
+                v += (1 - b2) * g * g
+                p -= step * m / (np.sqrt(v / c2) + self.eps)
+                continue
+            t1, t2 = np.empty_like(p), np.empty_like(p)
             m *= b1
-            m += (1 - b1) * g
+            np.multiply(1 - b1, g, out=t1)
+            m += t1
             v *= b2
-            v += (1 - b2) * g * g
-            p -= (self.lr / c1) * m / (np.sqrt(v / c2) + self.eps)
+            np.multiply(1 - b2, g, out=t1)
+            t1 *= g
+            v += t1
+            np.multiply(step, m, out=t1)
+            np.divide(v, c2, out=t2)
+            np.sqrt(t2, out=t2)
+            t2 += self.eps
+            t1 /= t2
+            p -= t1
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """Flat dict of arrays (for an ``.npz`` checkpoint)."""
@@ -59,6 +79,12 @@ class Adam:
             np.copyto(self.v[k], state[f"v/{k}"])
 
 
+def _sum_of_squares(g: np.ndarray) -> float:
+    """``sum(g.astype(float64) ** 2)``, squaring in place in the float64 copy."""
+    g64 = g.astype(np.float64)
+    return float(np.sum(np.square(g64, out=g64)))
+
+
 def clip_grad_norm(grads: Mapping[str, np.ndarray], max_norm: float) -> float:
     """Scale all gradients in place so their global L2 norm is at most ``max_norm``.
 
@@ -67,7 +93,7 @@ def clip_grad_norm(grads: Mapping[str, np.ndarray], max_norm: float) -> float:
     """
     if not max_norm > 0:
         raise ValueError(f"max_norm must be > 0, got {max_norm}")
-    total = float(np.sqrt(sum(float(np.sum(g.astype(np.float64) ** 2)) for g in grads.values())))
+    total = float(np.sqrt(sum(_sum_of_squares(g) for g in grads.values())))
     coef = max_norm / (total + 1e-6)
     if coef < 1:
         for g in grads.values():

@@ -35,7 +35,7 @@ and entropies in action units.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import betaln, digamma, polygamma
+from scipy.special import betaln, digamma
 
 EPS = 1e-6  # clamp of x to [EPS, 1 - EPS] inside log_prob and sample
 
@@ -94,11 +94,65 @@ def entropy(a, b):
             + (a + b - 2.0) * digamma(a + b))
 
 
+def trigamma(x):
+    """``psi1(x) = d^2 log Gamma(x) / dx^2 = sum_{k>=0} 1 / (x + k)^2`` for ``x > 0``, elementwise, float64.
+
+    The recurrence ``psi1(x) = 1 / x^2 + psi1(x + 1)`` carries every ``x``
+    to ``x + n >= 12`` (``n <= 12`` steps), where the asymptotic series
+    ``1/x + 1/(2x^2) + sum_k B_2k / x^(2k+1)`` (Bernoulli numbers up to
+    ``B_14``; the first omitted term is below 4e-18 relative there) is
+    summed; then the recurrence's terms are added (NaN for
+    ``x <= 0``). Agrees with
+    ``scipy.special.polygamma(1, x)`` to a few ulps (tests/test_rl_beta.py)
+    at a tenth of its cost: scipy's Hurwitz zeta took ~0.7 us per element
+    here, a third of a PPO minibatch's loss.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    x = np.where(x > 0, x, np.nan)                      # NaN outside the domain (and for NaN)
+    n = np.maximum(np.ceil(12.0 - x), 0.0)              # recurrence steps to reach x + n >= 12 (<= 12)
+    y = x + n
+    t = 1.0 / y
+    t2 = t * t
+    out = t + 0.5 * t2 + t * t2 * (1 / 6 - t2 * (1 / 30 - t2 * (1 / 42 - t2 * (1 / 30 - t2 * (
+        5 / 66 - t2 * (691 / 2730 - t2 * (7 / 6)))))))
+    k = _SHIFTS.reshape((12,) + (1,) * x.ndim)          # leading axis: k = 0..11
+    terms = k + x
+    terms *= terms
+    np.divide(k < n, terms, out=terms)                  # 1 / (x + k)^2 for k < n, else 0
+    return out + terms[::-1].sum(axis=0)                # smallest terms first
+
+
+_SHIFTS = np.arange(12.0)
+
+
 def entropy_grad(a, b):
-    """Gradient of ``entropy(a, b)`` w.r.t. ``(a, b)`` (uses trigamma ``polygamma(1, .)``)."""
+    """Gradient of ``entropy(a, b)`` w.r.t. ``(a, b)`` (uses :func:`trigamma`)."""
     a, b = _f64(a, b)
-    t_ab = (a + b - 2.0) * polygamma(1, a + b)
-    return -(a - 1.0) * polygamma(1, a) + t_ab, -(b - 1.0) * polygamma(1, b) + t_ab
+    t_ab = (a + b - 2.0) * trigamma(a + b)
+    return -(a - 1.0) * trigamma(a) + t_ab, -(b - 1.0) * trigamma(b) + t_ab
+
+
+def loss_terms(x, a, b):
+    """``log_prob``, ``log_prob_grad``, ``entropy`` and ``entropy_grad`` in one pass, sharing
+    the special functions (one betaln, three digammas, three trigammas instead of
+    twice as many); bit for bit the values of the four functions (tests/test_rl_beta.py).
+
+    Returns ``(logp, (dlogp_da, dlogp_db), H, (dH_da, dH_db))``, all of the broadcast shape.
+    """
+    x, a, b = _f64(x, a, b)
+    x = clamp(x)
+    ab = a + b
+    lnb = betaln(a, b)
+    psi_a, psi_b, psi_ab = digamma(a), digamma(b), digamma(ab)
+    log_x, log_1mx = np.log(x), np.log1p(-x)
+    am1, bm1 = a - 1.0, b - 1.0
+    logp = am1 * log_x + bm1 * log_1mx - lnb
+    grad = (log_x - psi_a + psi_ab, log_1mx - psi_b + psi_ab)
+    abm2 = ab - 2.0
+    ent = lnb - am1 * psi_a - bm1 * psi_b + abm2 * psi_ab
+    t_ab = abm2 * trigamma(ab)
+    ent_grad = (-am1 * trigamma(a) + t_ab, -bm1 * trigamma(b) + t_ab)
+    return logp, grad, ent, ent_grad
 
 
 def kl(a1, b1, a2, b2):

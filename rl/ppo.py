@@ -165,11 +165,13 @@ def normalize(adv, mask):
     return np.where(mask, out, 0.0)
 
 
-def _pad_entities(arrays: list, masks: list):
-    """Stack per-step entity arrays (N, K_t, d) padded to max K_t -> (T, N, K, d), (T, N, K)."""
+def _pad_entities(arrays: list, masks: list, dtype=None):
+    """Stack per-step entity arrays (N, K_t, d) padded to max K_t -> (T, N, K, d), (T, N, K).
+
+    dtype: of the stacked features (None: the first array's)."""
     K = max(a.shape[1] for a in arrays)
     T, N, d = len(arrays), arrays[0].shape[0], arrays[0].shape[2]
-    x = np.zeros((T, N, K, d), dtype=arrays[0].dtype)
+    x = np.zeros((T, N, K, d), dtype=arrays[0].dtype if dtype is None else dtype)
     m = np.zeros((T, N, K), dtype=bool)
     for t, (a, mk) in enumerate(zip(arrays, masks)):
         x[t, :, :a.shape[1]] = a
@@ -185,10 +187,16 @@ class RolloutStorage:
     rollout's maximum), x (N, m) Beta samples in (0, 1), alpha, beta (N, m),
     value (N,), log_prob (N,) (summed over m), reward (N,) (time-outs already
     bootstrapped), done (N,) bool, mask (N,) bool (live slot).
+
+    obs_dtype: the float type the stacked observations are kept in (None:
+    as given). The trainer passes the network's, so that minibatches are
+    gathered at that size and the network's own cast is a no-op; the values
+    are those the network would have cast them to.
     """
 
-    def __init__(self, num_steps: int, categories):
+    def __init__(self, num_steps: int, categories, obs_dtype=None):
         self.num_steps, self.categories = int(num_steps), list(categories)
+        self.obs_dtype = None if obs_dtype is None else np.dtype(obs_dtype)
         self.clear()
 
     def clear(self):
@@ -215,9 +223,10 @@ class RolloutStorage:
         adv, ret = gae(d["reward"], d["value"], d["done"], last_values, cfg.gamma, cfg.lam)
         d["returns"] = ret
         d["advantages"] = normalize(adv, d["mask"]) if cfg.normalize_advantage else np.where(d["mask"], adv, 0)
-        obs = {"local": np.stack([o["local"] for o in self._obs])}
+        obs = {"local": np.stack([o["local"] for o in self._obs], dtype=self.obs_dtype)}
         for c in self.categories:
-            obs[c], obs[c + "_mask"] = _pad_entities([o[c] for o in self._obs], [o[c + "_mask"] for o in self._obs])
+            obs[c], obs[c + "_mask"] = _pad_entities([o[c] for o in self._obs], [o[c + "_mask"] for o in self._obs],
+                                                     self.obs_dtype)
         T, N = d["mask"].shape
         self.flat_obs = {k: v.reshape(T * N, *v.shape[2:]) for k, v in obs.items()}
         self.flat = {k: v.reshape(T * N, *v.shape[2:]) for k, v in d.items()}
@@ -277,14 +286,14 @@ def ppo_loss(alpha, beta_, value, batch: Mapping, cfg: PPOConfig):
     # Surrogate. d/dr max(-A r, -A clip(r)) = -A where the unclipped term is
     # the max (including ties), 0 where the clipped one is (its clip is flat
     # there). Chain: dr/dlogp = r, dlogp/d(alpha_j, beta_j) from rl/beta.py.
-    logp = beta.log_prob(x, alpha, beta_).sum(axis=1)
+    logp_j, (ga, gb), ent_j, (ha, hb) = beta.loss_terms(x, alpha, beta_)   # rl/beta.py's four functions at once
+    logp = logp_j.sum(axis=1)
     ratio = np.exp(logp - old_logp)
     surr = -adv * ratio
     surr_clipped = -adv * np.clip(ratio, 1.0 - eps, 1.0 + eps)
     unclipped = surr >= surr_clipped
     surrogate_loss = np.maximum(surr, surr_clipped).mean()
     dlogp = np.where(unclipped, -adv, 0.0) * ratio / B                    # (B,)
-    ga, gb = beta.log_prob_grad(x, alpha, beta_)
     d_alpha = dlogp[:, None] * ga
     d_beta = dlogp[:, None] * gb
 
@@ -305,8 +314,7 @@ def ppo_loss(alpha, beta_, value, batch: Mapping, cfg: PPOConfig):
     d_value = cfg.value_loss_coef * d_value / B
 
     # Entropy bonus: -c_H mean_b sum_j H  =>  d/dalpha = -c_H / B * dH/dalpha.
-    ent = beta.entropy(alpha, beta_).sum(axis=1)
-    ha, hb = beta.entropy_grad(alpha, beta_)
+    ent = ent_j.sum(axis=1)
     d_alpha -= cfg.entropy_coef / B * ha
     d_beta -= cfg.entropy_coef / B * hb
 

@@ -114,7 +114,7 @@ class Run:
         self.norm = (ObsNormalizer({"local": self.dims["local_dim"], **self.dims["entity_dims"]})
                      if config.normalize_observations else None)
         self.scaler = RewardScaler(int(venv.n_slots), config.gamma) if config.scale_rewards else None
-        self.storage = RolloutStorage(config.num_steps_per_env, list(self.dims["entity_dims"]))
+        self.storage = RolloutStorage(config.num_steps_per_env, list(self.dims["entity_dims"]), obs_dtype=ac.dtype)
         self.window = collections.deque(maxlen=int(opts.stats_window))
         self.iteration = self.agent_steps = self.env_steps = 0
         self.elapsed = 0.0                      # training wall time (s), validation excluded

@@ -148,3 +148,26 @@ def test_entropy_grad_relative_to_complex_step():
     # relative 1e-6 with a 1e-14 floor: at alpha = beta = 1 the gradient is exactly 0
     assert np.all(np.abs(ga - ra) <= 1e-6 * np.abs(ra) + 1e-14), (ga, ra)
     assert np.all(np.abs(gb - rb) <= 1e-6 * np.abs(rb) + 1e-14), (gb, rb)
+
+
+def test_trigamma_matches_scipy_to_a_few_ulps():
+    from scipy.special import polygamma
+    x = np.concatenate([np.geomspace(1e-3, 1e7, 4000), 1 + 30 * np.random.default_rng(0).random(2000),
+                        [1.0, 2.0, 11.5, 12.0, 12.000001, 1e-8]])
+    ref = polygamma(1, x)
+    assert np.max(np.abs(beta.trigamma(x) - ref) / ref) <= 2e-15
+    assert beta.trigamma(np.array([[3.0, 40.0]])).shape == (1, 2)
+    assert np.all(np.isnan(beta.trigamma(np.array([0.0, -2.5, np.nan]))))
+
+
+def test_loss_terms_are_the_four_functions_bit_for_bit():
+    rng = np.random.default_rng(1)
+    a, b = 1 + 20 * rng.random((50, 3)), 1 + 20 * rng.random((50, 3))
+    x = np.concatenate([rng.random((48, 3)), np.zeros((1, 3)), np.ones((1, 3))])   # support edges clamp
+    logp, (ga, gb), ent, (ha, hb) = beta.loss_terms(x, a, b)
+    np.testing.assert_array_equal(logp, beta.log_prob(x, a, b))
+    for got, ref in zip((ga, gb), beta.log_prob_grad(x, a, b)):
+        np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(ent, beta.entropy(a, b))
+    for got, ref in zip((ha, hb), beta.entropy_grad(a, b)):
+        np.testing.assert_array_equal(got, ref)
