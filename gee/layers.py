@@ -107,8 +107,10 @@ class Linear(Module):
             self.grads["bias"] += dout.sum(axis=0)
         if not input_grad:
             return None
-        w = self.params["weight"]
-        return dout @ (w if input_cols is None else w[:, input_cols])
+        w = self.params["weight"] if input_cols is None else self.params["weight"][:, input_cols]
+        if w.shape[0] == 1:             # one output (a value head): dy W is an outer product of
+            return dout * w             # single products, the same numbers; BLAS took 3x as long here
+        return dout @ w
 
 
 @functools.lru_cache(maxsize=64)

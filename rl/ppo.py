@@ -242,19 +242,23 @@ class RolloutStorage:
         As rsl_rl: one random permutation of the live rows, split into
         ``num_mini_batches`` nearly equal parts, reused for every epoch.
         Each minibatch: ``obs`` (dict of (B, ...)), and x, alpha, beta, value,
-        log_prob, returns, advantages (B, ...).
+        log_prob, returns, advantages (B, ...). The parts are gathered once
+        and every epoch yields the same dicts and arrays again: read them, do
+        not modify them.
         """
         live = np.flatnonzero(self.flat["mask"])
         if live.size < num_mini_batches:
             raise ValueError(f"only {live.size} live samples for num_mini_batches={num_mini_batches}")
         order = live[rng.permutation(live.size)]
         parts = np.array_split(order, num_mini_batches)
+        batches = []
+        for idx in parts:
+            mb = {k: self.flat[k][idx] for k in
+                  ("x", "alpha", "beta", "value", "log_prob", "returns", "advantages")}
+            mb["obs"] = {k: v[idx] for k, v in self.flat_obs.items()}
+            batches.append(mb)
         for _ in range(num_epochs):
-            for idx in parts:
-                mb = {k: self.flat[k][idx] for k in
-                      ("x", "alpha", "beta", "value", "log_prob", "returns", "advantages")}
-                mb["obs"] = {k: v[idx] for k, v in self.flat_obs.items()}
-                yield mb
+            yield from batches
 
 
 # ----------------------------------------------------------------------------
