@@ -75,7 +75,7 @@ $R3 --reward-form complete --scale-rewards --out runs/l13/complsc_s1            
 cp -r runs/l11/paperterm_s1 runs/l13/paperterm_s1
 multientity train navigation --out runs/l13/paperterm_s1 --resume --iterations 2000 --validate-every 100   # stopped at 887
 cp -r runs/l11/potential_s1 runs/l13/potential_s1
-multientity train navigation --out runs/l13/potential_s1 --resume --iterations 2000 --validate-every 100
+multientity train navigation --out runs/l13/potential_s1 --resume --iterations 2000 --validate-every 100   # stopped at 1997
 # concatenation with each robot's entities nearest first (entity_order="distance"), everything else as concat_s1:
 multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
   --validate-every 200 --iterations 2000 --seed 1 --entity-order distance --out runs/l13/concatsort_s1   # stopped at 692
