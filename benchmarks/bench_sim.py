@@ -3,6 +3,7 @@
     python benchmarks/bench_sim.py                  # 16 envs x 4 robots, 3 rounds x 200 batch steps per path
     python benchmarks/bench_sim.py --envs 16 --robots 4 --steps 200 --local-map coarse
     python benchmarks/bench_sim.py --task centroid          # centroid envs (body-velocity actions)
+    python benchmarks/bench_sim.py --task packing --boxes 4 # packing beside navigation, alternating rounds
     python benchmarks/bench_sim.py --mpc --robots 2 4 --seeds 5 --rho-margin 0 0.1
                                     # MPC (and the P-controller) through pymunk on the centroid task
 
@@ -68,7 +69,8 @@ def mpc_report(robots, seeds, margins, command, hold_s, time_limit_s):
 def main(argv=None):
     import sim
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--task", default="navigation", choices=("navigation", "centroid"))
+    p.add_argument("--task", default="navigation", choices=("navigation", "centroid", "packing"))
+    p.add_argument("--boxes", type=int, default=4, help="--task packing: boxes per env")
     p.add_argument("--mpc", action="store_true", help="MPC closed-loop report on the centroid task")
     p.add_argument("--seeds", type=int, default=5, help="--mpc: episodes per row")
     p.add_argument("--rho-margin", type=float, nargs="+", default=[0.0, 0.1], help="--mpc: margins (m)")
@@ -89,6 +91,8 @@ def main(argv=None):
     args.robots = (args.robots or [4])[0]
     if args.task == "centroid":
         return centroid_speed(args)
+    if args.task == "packing":
+        return packing_speed(args)
 
     def make_batch(batched):
         v = sim.make_vec("navigation", args.envs, seed=0, n_robots=args.robots, n_goals=args.goals,
@@ -211,6 +215,41 @@ def world_step_report(make_batch, rounds, reps=4):
     old, new = np.array(times["old World.step(5), world by world"]), np.array(times["step_worlds(batch, 5)"])
     print(f"  step_worlds vs the old per-world loop: {np.median(old / new):.2f}x faster (same run, same worlds)")
     return float(np.median(new / ref))
+
+
+def _rate(venv, actions):
+    """Agent-decisions/s of stepping ``venv`` through ``actions`` (auto-resets included)."""
+    venv.reset()
+    t0, n_dec = time.perf_counter(), 0
+    for a in actions:
+        obs, r, te, tr, info = venv.step(a)
+        n_dec += int(obs["agent_mask"].sum())
+    return n_dec / (time.perf_counter() - t0)
+
+
+def packing_speed(args):
+    """Batched packing (full spawn range, body-velocity actions) beside batched navigation (same
+    envs x robots, --goals goals), in alternating rounds of the same number of batch steps.
+    Goal (issue "Box packing"): >= 8,000 agent-decisions/s for 16 envs x 4 robots x 4 boxes."""
+    import sim
+    rng = np.random.default_rng(0)
+    pack = sim.make_vec("packing", args.envs, seed=0, n_robots=args.robots, n_boxes=args.boxes, record=False)
+    nav = sim.make_vec("navigation", args.envs, seed=0, n_robots=args.robots, n_goals=args.goals,
+                       terrain=args.terrain, local_map=args.local_map, record=False)
+    acts = {"packing": [rng.uniform(pack.action_low, pack.action_high, size=(pack.n_slots, 3)) for _ in range(args.steps)],
+            "navigation": [rng.uniform(-2, 2, size=(nav.n_slots, 2)) for _ in range(args.steps)]}
+    rates = {"packing": [], "navigation": []}
+    for _ in range(args.rounds):
+        for name, venv in (("packing", pack), ("navigation", nav)):
+            rates[name].append(_rate(venv, acts[name]))
+    med = {k: sorted(v)[len(v) // 2] for k, v in rates.items()}
+    for name in rates:
+        extra = f"{args.boxes} boxes" if name == "packing" else f"{args.goals} goals, terrain {args.terrain}"
+        print(f"{name}: {args.envs} envs x {args.robots} robots x {extra}: {med[name]:,.0f} agent-decisions/s "
+              f"(median of {args.rounds} rounds: " + ", ".join(f"{x:,.0f}" for x in rates[name]) + ")")
+    print(f"packing / navigation: {med['packing'] / med['navigation']:.2f} (same run, alternating rounds); "
+          f"packing goal >= 8,000: {'met' if med['packing'] >= 8000 else 'NOT met'} (noisy shared machine)")
+    return 0
 
 
 def centroid_speed(args):
