@@ -209,7 +209,10 @@ def test_ctrl_c_says_what_was_saved_and_the_resume_works(tmp_path):
              "--robots", "1-2", "--goals", "1", "--terrain", "open", "--checkpoint-every", "1", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "multientity.cli", "train", "navigation", "--iterations", "100000"]
                             + small, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+                            env=dict(os.environ, OPENBLAS_NUM_THREADS="1"),
+                            # a suite started in the background (`cmd &`) inherits SIGINT ignored, and so
+                            # would the child: give it the default disposition, as a terminal would
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     while not (out / "checkpoint.npz").exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
