@@ -3,7 +3,7 @@
 ``grid`` throughout: ``{(n_robots, n_boxes): summary}`` with the summary of :func:`summarize_cell`.
 Trends over robot counts are Kendall's tau (``scipy.stats.kendalltau``, two-sided p-value): a
 claim "more robots -> higher success" *holds* for a box count when tau > 0 with p < 0.05, is a
-*trend without significance* when tau > 0 with p >= 0.05, and *does not hold* when tau <= 0 (or
+*not significant* when tau > 0 with p >= 0.05, and *does not hold* when tau <= 0 (or
 when success is the same at every robot count). Completion times are the mean over the successful
 episodes of a cell, used only where a cell has at least :data:`MIN_TIMES` of them.
 """
@@ -45,11 +45,12 @@ def trend(xs, ys) -> dict:
 
 
 def verdict(t: dict, sign: int) -> str:
-    """'holds' / 'trend without significance' / 'does not hold' for a trend expected to have ``sign``."""
+    """'holds' / 'not significant' / 'does not hold' / 'no variation' / 'too few cells' for a trend
+    expected to have ``sign``."""
     if t["tau"] is None:
         return "no variation" if t["n"] >= 3 else "too few cells"
     if sign * t["tau"] > 0:
-        return "holds" if t["p"] < P_LEVEL else "trend without significance"
+        return "holds" if t["p"] < P_LEVEL else "not significant"
     return "does not hold"
 
 
@@ -82,7 +83,7 @@ def claims(grid: dict) -> list[str]:
     boxes = sorted({b for _, b in grid})
     L = ["", "## The paper's claims, checked one by one", "",
          "Trend tests are Kendall's τ over the robot counts of one box count: *holds* = τ in the claimed "
-         f"direction with p < {P_LEVEL}, *trend without significance* = the claimed direction with p ≥ "
+         f"direction with p < {P_LEVEL}, *not significant* = the claimed direction with p ≥ "
          f"{P_LEVEL}, *does not hold* = no trend or the opposite one. Completion times count only cells with "
          f"≥ {MIN_TIMES} successful episodes.", ""]
     if len(robots) < 2:
@@ -101,7 +102,7 @@ def claims(grid: dict) -> list[str]:
                     f"{_trend_cell(success_t[b], +1)} | {_trend_cell(time_t[b], -1)} | "
                     + (f"{speedups[b][0]:+.2f} ({speedups[b][1]}–{speedups[b][2]} robots)" if speedups[b] else "—")
                     + " |")
-    L += [f"| boxes | success with {robots[0]} robot(s) (95 % CI) | success with {robots[-1]} robots | "
+    L += [f"| boxes | success with {_n_robots(robots[0])} (95 % CI) | success with {robots[-1]} robots | "
           "more robots → higher success | more robots → less time | time elasticity d log t / d log R "
           "(robot counts with times) |", "|---|---|---|---|---|---|"] + rows
     n_succ = sum(verdict(success_t[b], +1) == "holds" for b in boxes)
@@ -128,7 +129,7 @@ def claims(grid: dict) -> list[str]:
 
 def _others(boxes, trends, sign, cells_with):
     parts = []
-    for word, text in (("trend without significance", "a trend without significance for"),
+    for word, text in (("not significant", "the claimed direction but not significant for"),
                        ("does not hold", "does not hold for"),
                        ("no variation", "shows no trend (the same value at every robot count) for"),
                        ("too few cells", f"cannot be checked (fewer than 3 robot counts with {cells_with}) for")):
@@ -136,6 +137,10 @@ def _others(boxes, trends, sign, cells_with):
         if bs:
             parts.append(f"{text} {_count_words(bs)}")
     return "; ".join(parts) if parts else "no exceptions"
+
+
+def _n_robots(n):
+    return f"{n} robot" + ("s" if n != 1 else "")
 
 
 def _count_words(bs):
@@ -157,13 +162,19 @@ def _especially(boxes, gains, speedups, robots):
     g_few, g_many = np.mean([gains[b] for b in few]), np.mean([gains[b] for b in many])
     s_few = [speedups[b][0] for b in few if speedups[b]]
     s_many = [speedups[b][0] for b in many if speedups[b]]
+    if g_many > 0 and g_many > g_few:
+        word = "holds"
+    elif g_many <= 0:
+        word = "does not hold (more robots do not raise success with many boxes)"
+    else:
+        word = "does not hold"
     text = (f"the success gain from {robots[0]} to {robots[-1]} robots averages {100 * g_many:+.0f} points for "
-            f"{_span(many)} against {100 * g_few:+.0f} points for {_span(few)}, so for "
-            f"success it {'holds' if g_many > g_few else 'does not hold'}")
+            f"{_span(many)} against {100 * g_few:+.0f} points for {_span(few)}, so for success it {word}")
     if s_few and s_many:
+        holds = np.mean(s_many) < min(np.mean(s_few), 0.0)
         text += (f"; the time elasticity d log t / d log R (−1: twice the robots, half the time) averages "
                  f"{np.mean(s_many):+.2f} for many boxes against {np.mean(s_few):+.2f} for few, so for time it "
-                 f"{'holds' if np.mean(s_many) < np.mean(s_few) else 'does not hold'}.")
+                 f"{'holds' if holds else 'does not hold'}.")
     else:
         text += "; for time it cannot be checked (too few box counts with completion times at two robot counts)."
     return text
@@ -177,7 +188,7 @@ def _one_box(grid, robots, time_t):
         return "cannot be checked (fewer than two robot counts with completion times)."
     (r0, a), (r1, z) = cells[0], cells[-1]
     return (f"{_trend_cell(time_t[1], -1)}; mean completion time "
-            f"{a['time_mean_s']:.1f} ± {a['time_std_s']:.1f} s with {r0} robot(s), {z['time_mean_s']:.1f} ± "
+            f"{a['time_mean_s']:.1f} ± {a['time_std_s']:.1f} s with {_n_robots(r0)}, {z['time_mean_s']:.1f} ± "
             f"{z['time_std_s']:.1f} s with {r1} robots; by robot count: "
             + ", ".join(f"{r}: {s['time_mean_s']:.1f}" for r, s in cells) + " s.")
 

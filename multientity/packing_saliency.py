@@ -91,18 +91,19 @@ def last_box_phase(trace):
 
 
 def choose_moments(trace):
-    """Three decisions like the paper's panels: (A) 1 s in; (B) the first time a robot joins another
-    on a box (else halfway to C); (C) the first decision with all boxes but one in the site (else
-    two thirds of the episode). Returns ``([tA, tB, tC], [label, label, label])``."""
+    """Three decisions like the paper's panels, in time order: 1 s in; the first time a robot joins
+    another on a box (else halfway to the next); the first decision with all boxes but one in the site
+    (else two thirds of the episode). Returns ``([t, t, t], [label, label, label])``."""
     T = len(trace["inside"])
     tA = min(10, T - 1)
     last, joins = last_box_phase(trace), [e for e in join_events(trace) if e[0] > tA]
     tC, lC = (last[0], "all boxes but one in the site") if last else (max(tA, 2 * T // 3), "two thirds in")
-    if joins and joins[0][0] < tC:
+    if joins and joins[0][0] != tC:
         tB, lB = joins[0][0], f"robot {joins[0][1]} joins robot {joins[0][2]} on box {joins[0][3]}"
     else:
         tB, lB = (tA + tC) // 2, "halfway"
-    return [tA, tB, tC], ["the beginning", lB, lC]
+    ts, labels = zip(*sorted([(tA, "the beginning"), (tB, lB), (tC, lC)]))
+    return list(ts), list(labels)
 
 
 def _share(x):

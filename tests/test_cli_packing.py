@@ -171,4 +171,31 @@ def test_claims_say_where_a_trend_does_not_hold():
     assert "holds (significant) for 1 of 2 box counts (1); does not hold for 2 boxes." in text
     assert "4. **Completion time decreases with more robots even with one box**: holds (τ = -1.00" in text
     assert "shows no trend (the same value at every robot count) for 2 boxes" in text
+    assert "so for success it does not hold (more robots do not raise success with many boxes)" in text
     assert packing_report.elasticity([(1, 8.0), (2, 4.0), (4, 2.0)])[0] == pytest.approx(-1.0)
+
+
+def test_saliency_observations_on_a_constructed_episode():
+    """Robot 1 pushes box 0 from t = 0.5 s; box 1 is in the site from t = 3 s (the last-box phase);
+    robot 0, whose saliency points at robot 1 and box 0 throughout, joins it at t = 4 s."""
+    from multientity import packing_saliency
+    T, R, B = 50, 3, 2
+    touch = np.zeros((T, R, B), bool)
+    touch[5:, 1, 0] = True
+    touch[40:, 0, 0] = True
+    inside = np.zeros((T, B), bool)
+    inside[30:, 1] = True
+    boxes = np.tile([[0.9, 0.1], [0.2, 0.8], [0.4, 0.6]], (T, 1, 1))          # robot 0 -> box 0 first
+    nbs = np.tile([[np.nan, 0.9, 0.1], [0.5, np.nan, 0.5], [0.5, 0.5, np.nan]], (T, 1, 1))
+    snaps = [{"robot_pos": np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]])} for _ in range(T)]
+    trace = {"seed": 7, "boxes": boxes, "neighbors": nbs, "snaps": snaps, "touch": touch, "inside": inside,
+             "dt": 0.1}
+    assert packing_saliency.join_events(trace) == [(40, 0, 1, 0)]
+    moments, labels = packing_saliency.choose_moments(trace)
+    assert moments == [10, 30, 40] and labels == ["the beginning", "all boxes but one in the site",
+                                                  "robot 0 joins robot 1 on box 0"]
+    c = packing_saliency.check_observations(trace)
+    assert c["joins"][0]["top_neighbor"] == 1.0 and c["joins"][0]["top_box"] == 1.0
+    assert c["last_box"]["box"] == 0 and c["last_box"]["top"] == [1.0, 0.0, 0.0]
+    lines = "\n".join(packing_saliency.observation_lines(c))
+    assert "robot 0 joins robot 1 on box 0 at t = 4.0 s" in lines and "holds for 1 of 3 robots." in lines
