@@ -231,10 +231,7 @@ def draw_figure(trace, moments, labels, path, site_radius: float = 1.5):
     from sim.render import draw, robot_colour
 
     snaps = trace["snaps"]
-    pts = np.concatenate([np.concatenate([s["robot_pos"], s["box_pos"]]) for s in snaps] + [np.zeros((1, 2))])
-    lo, hi = pts.min(0) - 1.5, pts.max(0) + 1.5
-    c, half = (lo + hi) / 2, (hi - lo).max() / 2
-    fig, axes = plt.subplots(1, len(moments), figsize=(5.2 * len(moments), 5.8))
+    fig, axes = plt.subplots(1, len(moments), figsize=(5.2 * len(moments), 6.2))
     axes = np.atleast_1d(axes)
     R = trace["boxes"].shape[1]
     for ax, t, label in zip(axes, moments, labels):
@@ -260,6 +257,9 @@ def draw_figure(trace, moments, labels, path, site_radius: float = 1.5):
                             alpha=0.1 + 0.85 * w, zorder=6, solid_capstyle="butt", dash_capstyle="butt")
         for r, q in enumerate(snap["robot_pos"]):
             ax.annotate(str(r), q, color="white", ha="center", va="center", fontsize=7, weight="bold", zorder=7)
+        pts = np.concatenate([snap["robot_pos"], snap["box_pos"], np.zeros((1, 2))])   # each panel its own view
+        lo, hi = pts.min(0) - 2.0, pts.max(0) + 2.0
+        c, half = (lo + hi) / 2, max((hi - lo).max() / 2, 3.0)
         ax.set_xlim(c[0] - half, c[0] + half)
         ax.set_ylim(c[1] - half, c[1] + half)
         ax.set_title(f"t = {t * trace['dt']:.1f} s: {label}\n{int(trace['inside'][t].sum())}/"
@@ -273,7 +273,7 @@ def draw_figure(trace, moments, labels, path, site_radius: float = 1.5):
                frameon=False)
     fig.suptitle(f"Packing saliency, seed {trace['seed']}: line width and opacity = saliency, normalised per "
                  "robot and category (its most salient box / neighbour is the widest)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+    fig.tight_layout(rect=(0, 0.1, 1, 0.95))
     try:
         with atomic_path(path, suffix=".png") as tmp:
             fig.savefig(tmp, dpi=90)
