@@ -278,7 +278,7 @@ def _gif_section(args, side, sq):
          "0.65 m × 0.5 m of robot plus box) while the box moves towards the site at > 0.3 m/s; a *front push* "
          "likewise with the front or back face; a *squeeze* when two robots touch the same box outside the site "
          f"at once, for ≥ {SQUEEZE_MIN / 10:g} s in a row (`multientity/packing_eval.py`). The GIFs "
-         "(`sim/render.py`) mark the site's centre with a 0.5 m ring; the site itself has a 1.5 m radius.", "",
+         "(`sim/render.py`) draw the 1.5 m site as a green disk and count the boxes inside it in the title.", "",
          "### 1 robot × 1 box: pushing with its side (paper Fig. \"number_impact_packing\" B)", ""]
     total = side["side_decisions"] + side["front_decisions"]
     if total:

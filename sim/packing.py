@@ -340,15 +340,15 @@ class PackingEnv:
 
     # ---- rendering ---------------------------------------------------------------
     def render(self, path=None):
-        """GIF of the recorded episode at ``path`` (returns the path; the site's centre drawn as a goal
-        marker), or a figure of now when None (the site as a 1.5 m circle)."""
+        """GIF of the recorded episode at ``path`` (returns the path), or a figure of now when None;
+        both draw the site as a ``site_radius`` m green disk and count the boxes inside it."""
         if self.world is None:
             raise ValueError("call reset() before render()")
         if path is not None:
             if not self._snaps:
                 raise ValueError("nothing recorded: create the env with record=True")
             return save_gif(self.world, self._snaps, path, np.zeros((1, 2)), fps=int(round(1 / self.dt)),
-                            title="packing")
+                            title="packing", marks="packing", goal_radius=self.site_radius)
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 6))
         ax.add_patch(plt.Circle((0.0, 0.0), self.site_radius, color="tab:green", alpha=0.3))

@@ -92,9 +92,12 @@ def _legend(ax, n_robots, goals, marks):
          for k in range(min(n_robots, 4))]
     if n_robots > 4:
         h.append(Line2D([], [], color="none", label=f"... {n_robots} robots"))
-    if goals is not None and marks != "centroid":
+    if goals is not None and marks not in ("centroid", "packing"):
         h += [Line2D([], [], color=GOAL_EDGE, marker="o", mfc="white", ls="none", ms=9, label="goal (open)"),
               Line2D([], [], color=GOAL_EDGE, marker="o", mfc=GOAL_FILL, ls="none", ms=9, label="goal reached")]
+    if marks == "packing":
+        h += [Line2D([], [], color="tab:green", marker="o", alpha=0.4, ls="none", ms=11, label="packing site"),
+              Line2D([], [], color="tab:brown", marker="s", ls="none", ms=8, label="box")]
     if marks == "centroid":
         h += [Line2D([], [], color="k", marker="+", ls="none", ms=12, mew=2, label="centroid"),
               Line2D([], [], color="crimson", marker="*", ls="none", ms=12, label="target")]
@@ -112,11 +115,14 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
     and the clock and goals reached in the title. ``marks="centroid"`` draws
     the robots' centroid (+) and its target (``goals[0]``, a star) instead of
     goal disks; ``marks="soccer"`` a team legend (``colours``, ``goal_radius``,
-    ``goal_colours`` as in :func:`draw`). At most ``max_frames`` frames
+    ``goal_colours`` as in :func:`draw`); ``marks="packing"`` the site
+    (``goals[0]``, radius ``goal_radius`` m) as a green disk and the boxes
+    inside it (centre within ``goal_radius``) counted in the title. At most ``max_frames`` frames
     (evenly subsampled, played in real time). Written atomically (temp file + os.replace). Returns the path.
     """
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.patches import Circle
     if extent is None:
         pts = np.concatenate([s["robot_pos"] for s in snaps] + ([goals] if goals is not None else []))
         lo, hi = pts.min(0) - 3, pts.max(0) + 3
@@ -136,7 +142,9 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
     def frame(k):
         ax.clear()
         reached = None if reached_seq is None else reached_seq[k]
-        draw(world, ax, snaps[k], None if marks == "centroid" else goals, reached,
+        if marks == "packing":
+            ax.add_patch(Circle(goals[0], goal_radius, color="tab:green", alpha=0.3, zorder=1))
+        draw(world, ax, snaps[k], None if marks in ("centroid", "packing") else goals, reached,
              trails=track[max(0, k - n_trail):k + 1], colours=colours, goal_radius=goal_radius,
              goal_colours=goal_colours)
         head = f"{title}   " if title else ""
@@ -145,6 +153,10 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
             ax.plot(*c, marker="+", color="k", ms=14, mew=2.5, zorder=6)
             ax.plot(*goals[0], marker="*", color="crimson", ms=16, zorder=6)
             head += f"centroid error {np.linalg.norm(c - goals[0]):.2f} m   "
+        elif marks == "packing":
+            b = snaps[k]["box_pos"]
+            n = int(np.count_nonzero(np.hypot(*(b - goals[0]).T) <= goal_radius))
+            head += f"boxes in the site {n}/{len(b)}   "
         elif goals is not None and marks != "soccer":
             n = int(np.sum(reached)) if reached is not None else 0
             head += f"goals {n}/{len(goals)}   "
