@@ -82,7 +82,7 @@ from __future__ import annotations
 import numpy as np
 
 from .frames import write_in_body_frames
-from .navigation import _count_range
+from .navigation import _checked_actions, _count_range
 from .navigation_obs import others_index
 from .render import draw, save_gif
 from .world import CMD_HIGH, CMD_LOW, World
@@ -251,12 +251,7 @@ class CentroidEnv:
 
     def check_actions(self, actions):
         """Validate an (A, 3) action array; returns it as float64 (ValueError otherwise)."""
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.n_agents, 3):
-            raise ValueError(f"actions must have shape ({self.n_agents}, 3) (n_agents, action_dim), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be finite, got {a!r}")
-        return a
+        return _checked_actions(actions, self.n_agents, 3)
 
     def step(self, actions):
         """actions (A, 3) body-frame velocity commands -> obs, reward (A,), terminated (A,), truncated (A,), info."""

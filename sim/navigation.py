@@ -88,6 +88,19 @@ def _count_range(name, v, lo, hi):
     return a, b
 
 
+def _checked_actions(actions, n_agents, action_dim):
+    """``actions`` as a float64 ``(n_agents, action_dim)`` array, or ValueError (shape, NaN/inf).
+
+    Every task's ``check_actions`` (navigation, packing, centroid, soccer)."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape != (n_agents, action_dim):
+        raise ValueError(f"actions must have shape ({n_agents}, {action_dim}) (n_agents, action_dim), "
+                         f"got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"actions must be finite, got {a!r}")
+    return a
+
+
 def goal_touch_distance(robot_pos, robot_yaw, goals):
     """Distance (m) from each goal centre to each robot's rectangle: (R, 2), (R,), (G, 2) -> (R, G).
 
@@ -235,13 +248,7 @@ class NavigationEnv:
 
     def check_actions(self, actions):
         """Validate an (A, 2) action array; returns it as float64 (ValueError otherwise)."""
-        a = np.asarray(actions, dtype=np.float64) if not isinstance(actions, np.ndarray) else actions
-        if a.shape != (self.n_agents, 2):
-            raise ValueError(f"actions must have shape ({self.n_agents}, 2) (n_agents, action_dim), "
-                             f"got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be finite, got {a!r}")
-        return a.astype(np.float64, copy=False)
+        return _checked_actions(actions, self.n_agents, 2)
 
     def step(self, actions, observe=True):
         """actions (A, 2) base-frame target positions (m) -> obs, reward (A,), terminated (A,), truncated (A,), info.

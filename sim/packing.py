@@ -79,7 +79,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .navigation import MAP_MODES, _count_range
+from .navigation import MAP_MODES, _checked_actions, _count_range
 from .navigation_obs import neighbors_batch, robot_states
 from .packing_reward import (BOX_SPEED_MAX, DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SITE_RADIUS,  # noqa: F401
                              reward_terms, reward_terms_batch)
@@ -274,12 +274,7 @@ class PackingEnv:
 
     def check_actions(self, actions):
         """Validate an (A, 3) action array; returns it as float64 (ValueError otherwise)."""
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.n_agents, 3):
-            raise ValueError(f"actions must have shape ({self.n_agents}, 3) (n_agents, action_dim), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be finite, got {a!r}")
-        return a
+        return _checked_actions(actions, self.n_agents, 3)
 
     def step(self, actions, observe=True):
         """actions (A, 3) body-frame (vx, vy, yaw_rate) -> obs, reward (A,), terminated (A,), truncated (A,), info.

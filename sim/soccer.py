@@ -75,7 +75,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .navigation import _count_range
+from .navigation import _checked_actions, _count_range
 from .padding import padded
 from .render import SOCCER_TEAMS, draw, save_gif
 from .soccer_opponent import opponent_commands, resolve
@@ -258,12 +258,7 @@ class SoccerEnv:
 
     def check_actions(self, actions):
         """Validate an (A, 3) action array; returns it as float64 (ValueError otherwise)."""
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.n_agents, 3):
-            raise ValueError(f"actions must have shape ({self.n_agents}, 3) (n_agents, action_dim), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be finite, got {a!r}")
-        return a
+        return _checked_actions(actions, self.n_agents, 3)
 
     def step(self, actions, observe=True):
         """actions (A, 3) body-frame (vx, vy, yaw_rate) -> obs, reward (A,), terminated (A,), truncated (A,), info.
