@@ -10,6 +10,7 @@ import sim
 from sim.packing import (BOX_RADIUS, ROBOT_RADIUS, SPAWN_GAP, PackingEnv, observe_batch, reward_terms,
                          spawn)
 from sim.packing_reward import DEFAULT_SCALES, FAITHFUL
+from vec_helpers import assert_batched_equals_single
 
 
 def pack(**kw):
@@ -329,47 +330,9 @@ def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
     venv = sim.make_vec("packing", n_envs=4, seed=5, fixed_entity_pad=fixed_entity_pad, **kw)
     assert venv._observe_batch is not None
     singles = [PackingEnv(seed=np.random.SeedSequence([5, e]), **kw) for e in range(4)]
-    M = venv.max_agents
-    obs = venv.reset()
-    own = [env.reset() for env in singles]
-    rng = np.random.default_rng(0)
-    ended = 0
-
-    def check(batch, per_env):
-        for e, o in enumerate(per_env):
-            A = len(o["local"])
-            np.testing.assert_array_equal(batch["local"][e * M:e * M + A], o["local"])
-            assert batch["agent_mask"][e * M:(e + 1) * M].tolist() == [True] * A + [False] * (M - A)
-            for c in ("neighbors", "boxes"):
-                k = o[c].shape[1]
-                np.testing.assert_array_equal(batch[c][e * M:e * M + A, :k], o[c])
-                np.testing.assert_array_equal(batch[c + "_mask"][e * M:e * M + A, :k], o[c + "_mask"])
-                assert not batch[c + "_mask"][e * M:e * M + A, k:].any() and not batch[c][e * M + A:(e + 1) * M].any()
-        if fixed_entity_pad:
-            assert batch["neighbors"].shape[1] >= M - 1 and batch["boxes"].shape[1] >= 4
-    check(obs, own)
-    for _ in range(40):
-        a = rng.uniform(venv.action_low, venv.action_high, (venv.n_slots, 3))
-        a[~obs["agent_mask"]] = np.nan
-        obs, r, te, tr, info = venv.step(a)
-        finals = []
-        for e, env in enumerate(singles):
-            o, re, tee, tre, inf = env.step(a[e * M:e * M + env.n_agents])
-            sl = slice(e * M, e * M + env.n_agents)
-            np.testing.assert_array_equal(r[sl], re)
-            np.testing.assert_array_equal(te[sl], tee)
-            np.testing.assert_array_equal(tr[sl], tre)
-            finals.append(o)
-            if tee[0] or tre[0]:
-                ep = [x for x in info["episodes"] if x["env"] == e][0]
-                want = dict(env=e, **env.episode_metrics())
-                assert ep.keys() == want.keys()
-                assert all(ep[k] == want[k] or (ep[k] != ep[k] and want[k] != want[k]) for k in ep)   # nan == nan
-                ended += 1
-                o = env.reset()
-            own[e] = o
-        check(info["final_obs"], finals)
-        check(obs, own)
+    ended, obs = assert_batched_equals_single(venv, singles, ("neighbors", "boxes"), 40, np.random.default_rng(0))
+    if fixed_entity_pad:
+        assert obs["neighbors"].shape[1] >= venv.max_agents - 1 and obs["boxes"].shape[1] >= 4
     assert ended >= 4
 
 

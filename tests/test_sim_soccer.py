@@ -12,6 +12,7 @@ from sim.soccer import GOAL_X, LINE_X, SoccerEnv, line_up, scored
 from sim.soccer_bot import SoccerBot, play_match
 from sim.soccer_reward import DEFAULT_SCALES, reward_terms
 from sim.world import body_to_world, world_to_body
+from vec_helpers import assert_batched_equals_single
 
 BALL_R, HALF = 0.25, (9.0, 6.0)
 
@@ -451,46 +452,9 @@ def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
         envs[0].set_opponent(SoccerBot(0.7))
         envs[1].set_opponent(lambda o: np.tanh(o["local"][:, 6:9] @ lin + o["opponents_mask"].sum(1)[:, None]))
         envs[2].set_opponent("bot")
-    M = venv.max_agents
-    obs, own = venv.reset(), [env.reset() for env in singles]
-    rng = np.random.default_rng(0)
-    ended = 0
-
-    def check(batch, per_env):
-        for e, o in enumerate(per_env):
-            A = len(o["local"])
-            np.testing.assert_array_equal(batch["local"][e * M:e * M + A], o["local"])
-            assert batch["agent_mask"][e * M:(e + 1) * M].tolist() == [True] * A + [False] * (M - A)
-            for c in ("teammates", "opponents"):
-                k = o[c].shape[1]
-                np.testing.assert_array_equal(batch[c][e * M:e * M + A, :k], o[c])
-                np.testing.assert_array_equal(batch[c + "_mask"][e * M:e * M + A, :k], o[c + "_mask"])
-                assert not batch[c + "_mask"][e * M:e * M + A, k:].any() and not batch[c][e * M + A:(e + 1) * M].any()
-        if fixed_entity_pad:
-            assert batch["teammates"].shape[1] == 2 and batch["opponents"].shape[1] == 3
-    check(obs, own)
-    for _ in range(30):
-        a = rng.uniform(venv.action_low, venv.action_high, (venv.n_slots, 3))
-        a[~obs["agent_mask"]] = np.nan
-        obs, r, te, tr, info = venv.step(a)
-        finals = []
-        for e, env in enumerate(singles):
-            o, re, tee, tre, inf = env.step(a[e * M:e * M + env.n_agents])
-            sl = slice(e * M, e * M + env.n_agents)
-            np.testing.assert_array_equal(r[sl], re)
-            np.testing.assert_array_equal(te[sl], tee)
-            np.testing.assert_array_equal(tr[sl], tre)
-            finals.append(o)
-            if tee[0] or tre[0]:
-                ep = [x for x in info["episodes"] if x["env"] == e][0]
-                want = dict(env=e, **env.episode_metrics())
-                assert ep.keys() == want.keys()
-                assert all(ep[k] == want[k] or (ep[k] != ep[k] and want[k] != want[k]) for k in ep)   # nan == nan
-                ended += 1
-                o = env.reset()
-            own[e] = o
-        check(info["final_obs"], finals)
-        check(obs, own)
+    ended, obs = assert_batched_equals_single(venv, singles, ("teammates", "opponents"), 30, np.random.default_rng(0))
+    if fixed_entity_pad:
+        assert obs["teammates"].shape[1] == 2 and obs["opponents"].shape[1] == 3
     assert ended >= 8
 
 
