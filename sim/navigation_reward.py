@@ -117,6 +117,13 @@ def ordered_sum(x):
     return out
 
 
+def discounted_rest(gamma, decisions_left):
+    """``sum_{k=1}^{N} gamma^k`` for ``N = decisions_left`` (array, clipped at 0): what 1 per decision
+    would pay over the decisions left after this one -- the complete forms' success payment per unit."""
+    left = np.maximum(np.asarray(decisions_left, dtype=np.float64), 0.0)
+    return gamma * (1.0 - gamma ** left) / (1.0 - gamma) if gamma < 1.0 else left
+
+
 def greedy_matching(dist, robot_live, goal_open):
     """Goal index per robot from the greedy matching of robots to open goals: (E, R) int, -1 none.
 
@@ -191,9 +198,7 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
             raise ValueError("decisions_left is required when reward_form='complete'")
         distance = dt * ordered_sum(np.where(goal_live, np.where(reached_now, 1.0, np.exp(-dist ** 2)), 0.0))
         wage = dt * (sc["distance"] * goal_live.sum(1) + sc["motion"])             # (E,) the maximum per decision
-        left = np.maximum(np.asarray(decisions_left, dtype=np.float64), 0.0)
-        rest = gamma * (1.0 - gamma ** left) / (1.0 - gamma) if gamma < 1.0 else left
-        completion = np.where(success, wage * rest, 0.0)
+        completion = np.where(success, wage * discounted_rest(gamma, decisions_left), 0.0)
     else:   # "potential": gamma Phi(s') - Phi(s), Phi = sum over goals of (1 if reached else exp(-d^2))
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when reward_form='potential'")

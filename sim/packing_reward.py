@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .navigation_reward import ordered_sum
+from .navigation_reward import discounted_rest, ordered_sum
 from .world import CMD_HIGH
 
 SITE_RADIUS = 1.5                                         # m, the packing site's radius
@@ -68,10 +68,10 @@ def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, succes
     close = (np.where(robot_live[:, None, :], dd, np.inf).min(2) < 1.0) & robot_live
     pay_progress = dt * progress                                      # per decision, times dt
     pay_position = dt * ordered_sum(np.where(box_live, position, 0.0))
+    d0 = None if box_pos_before is None else np.hypot(box_pos_before[..., 0], box_pos_before[..., 1])
     if reward_form == "potential":   # gamma Phi(s') - Phi(s), not times dt: each box's pull is paid once in total
         if box_pos_before is None:
             raise ValueError("box_pos_before is required when reward_form='potential'")
-        d0 = np.hypot(box_pos_before[..., 0], box_pos_before[..., 1])
         pay_progress = gamma * progress - np.count_nonzero((d0 <= site_radius) & box_live, axis=1) / n_b
         pay_position = (gamma * ordered_sum(np.where(box_live, position, 0.0))
                         - ordered_sum(np.where(box_live, np.exp(-d0 * d0), 0.0)))
@@ -84,13 +84,10 @@ def reward_terms_batch(robot_pos, robot_live, box_pos, box_vel, box_live, succes
         if decisions_left is None:
             raise ValueError("decisions_left is required when reward_form='complete'")
         wage = dt * (sc["progress"] + (sc["box_position"] + sc["box_velocity"] * BOX_SPEED_MAX) * n_b)
-        left = np.maximum(np.asarray(decisions_left, dtype=np.float64), 0.0)
-        rest = gamma * (1.0 - gamma ** left) / (1.0 - gamma) if gamma < 1.0 else left
-        t["completion"] = np.where(success, wage * rest, 0.0)
+        t["completion"] = np.where(success, wage * discounted_rest(gamma, decisions_left), 0.0)
     if shaping:
         if robot_pos_before is None or box_pos_before is None:
             raise ValueError("robot_pos_before and box_pos_before are required when shaping=True")
-        d0 = np.hypot(box_pos_before[..., 0], box_pos_before[..., 1])
         open0 = (d0 > site_radius) & box_live                          # outside the site before the decision
 
         def approach(p, b):     # (E,) mean over robots of the distance to the nearest box open before
