@@ -39,7 +39,7 @@ import numpy as np
 import sim
 from gee.checkpoint import write_json_atomic
 from multientity.evaluation import run_episodes_batched, summarize
-from rl import PPOConfig, train
+from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 
@@ -90,9 +90,9 @@ def add_arguments(parser):
                              "(only the concatenation encoder can tell the difference)")
     parser.add_argument("--validate-every", type=int, default=0, metavar="N",
                         help="every N iterations, save a snapshot and evaluate it on --validate-episodes "
-                             "episodes (seeds --validate-seed + k) into validation.csv (0: never): navigation "
-                             "on the cross-corridor test layout, packing with 4 robots x 4 boxes over the "
-                             "full spawn range")
+                             "episodes into validation.csv (0: never): navigation on the cross-corridor test "
+                             "layout (seeds --validate-seed + k), packing with 4 robots x 4 boxes over the "
+                             "full spawn range (one episode per env of a VecEnv seeded --validate-seed)")
     parser.add_argument("--validate-episodes", type=int, default=50)
     parser.add_argument("--validate-seed", type=int, default=5000)
     group = parser.add_argument_group("PPO (rl.PPOConfig; unset flags keep its defaults)")
@@ -148,7 +148,8 @@ def env_options_from_args(args) -> dict:
 
 def packing_validation(env_options: dict, episodes: int, seed: int):
     """Policy -> {success_rate, boxes_in_site_fraction, completion_time_mean_s} on 4 robots x 4 boxes
-    over the full spawn range (no curriculum), one batched env per episode, seeds ``seed`` ..."""
+    over the full spawn range (no curriculum): the first episode of each env of a VecEnv of
+    ``episodes`` envs seeded ``seed`` (:func:`rl.evaluate`), Beta-mean actions."""
     if episodes < 1:
         raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
     kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_boxes", "curriculum", "curriculum_level")}
@@ -156,12 +157,7 @@ def packing_validation(env_options: dict, episodes: int, seed: int):
 
     def validate(policy):
         venv = sim.make_vec("packing", n_envs=episodes, seed=seed, record=False, **kw)
-        obs, first = venv.reset(), {}
-        while len(first) < venv.n_envs:
-            obs, _, _, _, info = venv.step(policy.act(obs, deterministic=True))
-            for ep in info.get("episodes", ()):
-                first.setdefault(ep["env"], ep)
-        eps = list(first.values())
+        eps = evaluate(policy, venv)["first_episodes"]
         done = [e["completion_time_s"] for e in eps if e["success"]]
         return {"success_rate": float(np.mean([e["success"] for e in eps])),
                 "boxes_in_site_fraction": float(np.mean([e["boxes_in_site"] / e["n_boxes"] for e in eps])),

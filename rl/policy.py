@@ -146,7 +146,9 @@ def evaluate(policy, venv, deterministic: bool = True, seed: int = 0) -> dict:
     score those ``venv.n_envs`` episodes (counting only first episodes avoids
     the bias towards short ones). seed: for stochastic actions.
 
-    Returns ``{"episodes", "success_rate", "return_mean", "length_mean"}``.
+    Returns ``{"episodes", "success_rate", "return_mean", "length_mean", "first_episodes"}``,
+    the last a list, by env index, of those episodes' metric dicts (``info["episodes"]``
+    entries: the task's own metrics, e.g. packing's ``boxes_in_site``).
     """
     rng = np.random.default_rng(seed)
     obs, first = venv.reset(), {}
@@ -158,4 +160,5 @@ def evaluate(policy, venv, deterministic: bool = True, seed: int = 0) -> dict:
     return {"episodes": len(eps),
             "success_rate": float(np.mean([e["success"] for e in eps])),
             "return_mean": float(np.mean([e["return"] for e in eps])),
-            "length_mean": float(np.mean([e["length"] for e in eps]))}
+            "length_mean": float(np.mean([e["length"] for e in eps])),
+            "first_episodes": [first[k] for k in sorted(first)]}

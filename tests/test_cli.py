@@ -191,6 +191,23 @@ def test_train_packing_stores_its_task_options(tmp_path):
     assert (out / "policy.npz").is_file()
 
 
+def test_train_packing_validates_on_4_by_4_full_range_and_centroid_refuses(tmp_path, capsys):
+    import csv
+    out = tmp_path / "pack"
+    assert cli.main(["train", "packing", "--iterations", "2", "--envs", "2", "--steps-per-env", "8",
+                     "--num-mini-batches", "2", "--num-learning-epochs", "1", "--validate-every", "2",
+                     "--validate-episodes", "2", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "validation.csv")))
+    assert len(rows) == 1 and rows[0]["iteration"] == "2"
+    assert {"success_rate", "boxes_in_site_fraction", "completion_time_mean_s"} <= set(rows[0])
+    assert 0.0 <= float(rows[0]["boxes_in_site_fraction"]) <= 1.0
+    assert (out / "snapshots" / "it_000002.npz").is_file()
+    capsys.readouterr()
+    assert cli.main(["train", "centroid", "--iterations", "1", "--validate-every", "1",
+                     "--out", str(tmp_path / "c")]) == 2
+    assert "navigation and packing only" in capsys.readouterr().err
+
+
 def test_a_command_that_fails_its_checks_leaves_no_folder(tmp_path, capsys):
     t0, c500 = tmp_path / "t0", tmp_path / "c500"
     assert "--iterations must be >= 1" in _error_line(capsys, ["train", "navigation", "--iterations", "0",

@@ -143,3 +143,22 @@ def test_bad_inputs():
         PointMassVecEnv(agents=(0, 2))
     with pytest.raises(ValueError, match="n_envs"):
         PointMassVecEnv(n_envs=0)
+
+
+def test_evaluate_returns_the_first_episode_of_every_env_by_index():
+    """rl.evaluate scores the first episode of each env; "first_episodes" are exactly those
+    episodes' metric dicts, one per env in env order, and the summary figures are their means."""
+    from rl import evaluate
+
+    class Greedy:
+        def __init__(self, env):
+            self.env = env
+
+        def act(self, obs, deterministic=True, rng=None):
+            return _greedy(self.env, obs)
+    env = PointMassVecEnv(n_envs=30, seed=3)
+    r = evaluate(Greedy(env), env)
+    eps = r["first_episodes"]
+    assert [e["env"] for e in eps] == list(range(30)) and r["episodes"] == 30
+    assert r["success_rate"] == pytest.approx(np.mean([e["success"] for e in eps]))
+    assert r["length_mean"] == pytest.approx(np.mean([e["length"] for e in eps]))

@@ -21,8 +21,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
+from multientity.cmd_compare_runs import read_curve  # noqa: E402
 from multientity.evaluation import run_episodes_batched, summarize  # noqa: E402
-from rl import load_policy  # noqa: E402
+from rl import evaluate, load_policy  # noqa: E402
 
 
 class Sampled:
@@ -45,12 +46,7 @@ def score(policy, episodes, seed, sampled):
     kw = {k: v for k, v in opts.items() if k not in ("n_robots", "n_boxes", "curriculum", "curriculum_level")}
     venv = sim.make_vec("packing", n_envs=episodes, seed=seed, record=False, n_robots=4, n_boxes=4,
                         curriculum=False, **kw)
-    obs, first = venv.reset(), {}
-    while len(first) < venv.n_envs:
-        obs, _, _, _, info = venv.step(agent.act(obs, deterministic=True))
-        for ep in info.get("episodes", ()):
-            first.setdefault(ep["env"], ep)
-    return float(np.mean([e["success"] for e in first.values()]))
+    return evaluate(policy, venv, deterministic=not sampled, seed=seed)["success_rate"]
 
 
 def main():
@@ -65,9 +61,7 @@ def main():
     items = []
     for item in args.snapshots:
         if args.all:
-            run = pathlib.Path(item)
-            val = {int(r.split(",")[0]): float(r.split(",")[3]) for r in (run / "validation.csv").read_text().split()[1:]}
-            items += [(str(run), it, val.get(it)) for it in sorted(val)]
+            items += [(item, r["iteration"], r["success"]) for r in read_curve(item)]
         else:
             run, _, it = item.rpartition(":")
             items.append((run, int(it), None))

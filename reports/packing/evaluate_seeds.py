@@ -20,7 +20,7 @@ sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
 from multientity.evaluation import wilson_interval  # noqa: E402
-from rl import load_policy  # noqa: E402
+from rl import evaluate, load_policy  # noqa: E402
 
 
 def episodes(policy, n, seed, sampled):
@@ -28,14 +28,7 @@ def episodes(policy, n, seed, sampled):
             if k not in ("n_robots", "n_boxes", "curriculum", "curriculum_level")}
     venv = sim.make_vec("packing", n_envs=n, seed=seed, record=False, n_robots=4, n_boxes=4, curriculum=False,
                         **opts)
-    rng = np.random.default_rng(seed)
-    obs, first = venv.reset(), {}
-    while len(first) < venv.n_envs:
-        act = policy.act(obs, deterministic=not sampled, rng=rng)
-        obs, _, _, _, info = venv.step(act)
-        for ep in info.get("episodes", ()):
-            first.setdefault(ep["env"], ep)
-    return list(first.values())
+    return evaluate(policy, venv, deterministic=not sampled, seed=seed)["first_episodes"]
 
 
 def main():
