@@ -38,7 +38,7 @@ import numpy as np
 
 import sim
 from gee.checkpoint import write_json_atomic
-from multientity.evaluation import run_episodes_batched, summarize
+from multientity.evaluation import SampledActions, run_episodes_batched, summarize
 from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
@@ -156,19 +156,24 @@ def packing_validation(env_options: dict, episodes: int, seed: int):
     kw.update(n_robots=4, n_boxes=4, curriculum=False)
 
     def validate(policy):
-        venv = sim.make_vec("packing", n_envs=episodes, seed=seed, record=False, **kw)
-        eps = evaluate(policy, venv)["first_episodes"]
-        done = [e["completion_time_s"] for e in eps if e["success"]]
-        return {"success_rate": float(np.mean([e["success"] for e in eps])),
-                "boxes_in_site_fraction": float(np.mean([e["boxes_in_site"] / e["n_boxes"] for e in eps])),
-                "completion_time_mean_s": float(np.mean(done)) if done else float("nan")}
+        row = {}
+        for suffix, deterministic in (("", True), ("_sampled", False)):
+            venv = sim.make_vec("packing", n_envs=episodes, seed=seed, record=False, **kw)
+            eps = evaluate(policy, venv, deterministic=deterministic, seed=seed)["first_episodes"]
+            done = [e["completion_time_s"] for e in eps if e["success"]]
+            row.update({f"success_rate{suffix}": float(np.mean([e["success"] for e in eps])),
+                        f"boxes_in_site_fraction{suffix}": float(np.mean([e["boxes_in_site"] / e["n_boxes"]
+                                                                          for e in eps])),
+                        f"completion_time_mean_s{suffix}": float(np.mean(done)) if done else float("nan")})
+        return row
     return validate
 
 
 def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     """Policy -> {success_rate, goals_reached_fraction, completion_time_mean_s} on the paper's
     test layout (4 robots in one corner room, goals in the other three), episodes
-    ``seed + k``, batched; the training options fix the observation layout."""
+    ``seed + k``, batched; the training options fix the observation layout. Scored with
+    Beta-mean actions and again with sampled ones (columns ``..._sampled``, stream seeded ``seed``)."""
 
     if episodes < 1:
         raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
@@ -176,10 +181,14 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     kw.update(n_robots=4, n_goals=3, terrain="cross_corridor", shaping=False)
 
     def validate(policy):
-        s = summarize(run_episodes_batched(kw, policy, episodes, seed))
-        ct = s["completion_time_mean_s"]
-        return {"success_rate": s["success_rate"], "goals_reached_fraction": s["goals_reached_fraction"],
-                "completion_time_mean_s": float("nan") if ct is None else ct}
+        row = {}
+        for suffix, agent in (("", policy), ("_sampled", SampledActions(policy, seed))):
+            s = summarize(run_episodes_batched(kw, agent, episodes, seed))
+            ct = s["completion_time_mean_s"]
+            row.update({f"success_rate{suffix}": s["success_rate"],
+                        f"goals_reached_fraction{suffix}": s["goals_reached_fraction"],
+                        f"completion_time_mean_s{suffix}": float("nan") if ct is None else ct})
+        return row
     return validate
 
 

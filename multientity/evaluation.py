@@ -84,6 +84,20 @@ def make_agent(name: str, env_kwargs: dict):
     return env, policy, f"{pathlib.Path(name).stem} ({extra.get('encoder', '?')})"
 
 
+class SampledActions:
+    """``policy`` acting with sampled actions (its own seeded stream) whatever the caller asks.
+
+    Validation scores a policy both ways: the Beta mean (``deterministic=True``, what
+    deployment runs) and sampled actions (the behaviour it was trained with); the two can
+    differ by tens of points late in training (reports/navigation/learner.md, round 3)."""
+
+    def __init__(self, policy, seed: int):
+        self.policy, self.rng = policy, np.random.default_rng(seed)
+
+    def act(self, obs, deterministic=True, rng=None):
+        return self.policy.act(obs, deterministic=False, rng=self.rng)
+
+
 def run_episodes(env, agent, episodes: int, seed: int = 0, progress: str | None = None,
                  gif_path=None) -> list[dict]:
     """Run ``episodes`` seeded episodes (episode k: ``env.reset(seed=seed + k)``).

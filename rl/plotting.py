@@ -63,7 +63,11 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
         vrows = read_csv(val)
         if vrows and "success_rate" in vrows[0]:
             ax.plot([r["agent_steps"] / 1e6 for r in vrows], [r["success_rate"] for r in vrows], "o-",
-                    color="C3", ms=4, lw=1, label="validation")
+                    color="C3", ms=4, lw=1, label="validation (Beta mean)")
+            smp = [r for r in vrows if np.isfinite(r.get("success_rate_sampled", np.nan))]
+            if smp:
+                ax.plot([r["agent_steps"] / 1e6 for r in smp], [r["success_rate_sampled"] for r in smp], "s--",
+                        color="C4", ms=3, lw=1, label="validation (sampled)")
     ax.set_ylim(-0.02, 1.02)
     if np.isfinite(col.get("level_mean", np.full(len(x), np.nan))).any():
         lv = ax.twinx()

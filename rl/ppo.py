@@ -35,6 +35,9 @@ from . import beta
 # ----------------------------------------------------------------------------
 
 
+SCHEDULES = ("adaptive", "fixed", "linear")
+
+
 @dataclass
 class PPOConfig:
     """PPO hyperparameters; defaults are rsl_rl's except ``entropy_coef`` (0.005 here, 0.01 in
@@ -50,7 +53,7 @@ class PPOConfig:
     use_clipped_value_loss: bool = True   # clip V around the rollout's value (PPO2 style)
     entropy_coef: float = 0.005           # weight of the entropy bonus (subtracted from the loss)
     learning_rate: float = 1e-3           # initial Adam learning rate
-    schedule: str = "adaptive"            # "adaptive" (KL-driven lr) or "fixed"
+    schedule: str = "adaptive"            # "adaptive" (KL-driven lr), "fixed", or "linear" (to 0 at the last iteration)
     desired_kl: float = 0.01              # target KL(old || new) per minibatch for the adaptive lr
     lr_min: float = 1e-5                  # lower bound of the adaptive learning rate
     lr_max: float = 1e-2                  # upper bound of the adaptive learning rate
@@ -85,8 +88,8 @@ class PPOConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not 0 <= v <= 1:
                 bad(name, "in [0, 1]")
-        if self.schedule not in ("adaptive", "fixed"):
-            bad("schedule", "'adaptive' or 'fixed'")
+        if self.schedule not in SCHEDULES:
+            bad("schedule", "one of " + ", ".join(repr(x) for x in SCHEDULES))
         if self.lr_min > self.lr_max:
             bad("lr_min", f"<= lr_max ({self.lr_max})")
         for name in ("use_clipped_value_loss", "normalize_advantage", "bootstrap_time_outs",
@@ -348,6 +351,19 @@ def explained_variance(values, returns) -> float:
 # ----------------------------------------------------------------------------
 
 
+def linear_lr(progress: float, cfg: PPOConfig) -> float:
+    """CleanRL's annealing: ``learning_rate * (1 - progress)``, progress = iterations done / total.
+
+    The last update of a run of N iterations steps with ``learning_rate / N``: late in training
+    the normalised advantages are mostly noise, and a step size that does not shrink turns that
+    noise into a random walk of the policy (the adaptive schedule keeps KL ~ desired_kl per
+    minibatch whatever the signal)."""
+    progress = float(progress)
+    if not 0.0 <= progress < 1.0:
+        raise ValueError(f"progress must be in [0, 1) (iterations done / total), got {progress!r}")
+    return float(cfg.learning_rate) * (1.0 - progress)
+
+
 class PPO:
     """Beta-PPO around a ``gee.ActorCritic``: ``act`` during rollouts, ``update`` after.
 
@@ -390,14 +406,18 @@ class PPO:
         self.ac.backward(grads, input_grads=False)       # PPO needs no gradient w.r.t. observations
         return loss, stats, (a, b)
 
-    def update(self, storage: RolloutStorage, rng: np.random.Generator) -> dict:
+    def update(self, storage: RolloutStorage, rng: np.random.Generator, progress: float = 0.0) -> dict:
         """Epochs × minibatches of: forward, KL(old || new) -> lr, loss, backward, clip, Adam.
 
+        progress: fraction of the run done before this update, in [0, 1)
+        (iteration / iterations); only the "linear" schedule reads it.
         Returns the means over minibatches of surrogate_loss, value_loss,
         entropy, kl, clip_fraction, grad_norm, plus the final learning_rate
         and the rollout's explained_variance.
         """
         cfg = self.cfg
+        if cfg.schedule == "linear":
+            self.lr = linear_lr(progress, cfg)
         sums, n = {}, 0
         for mb in storage.minibatches(cfg.num_mini_batches, cfg.num_learning_epochs, rng):
             loss, stats, (a, b) = self.loss_and_grad(mb)

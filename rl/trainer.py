@@ -209,7 +209,8 @@ def train(venv, out_dir, iterations: int, config: PPOConfig | None = None, netwo
         t0 = time.perf_counter()
         run.obs, live_steps = collect_rollout(venv, run.obs, run.ppo, run.storage, run.rng, run.norm,
                                               run.scaler, run.window)
-        stats = run.ppo.update(run.storage, run.rng)
+        # progress drives the "linear" lr schedule: a resume with another --iterations re-times it
+        stats = run.ppo.update(run.storage, run.rng, progress=run.iteration / opts.iterations)
         last = run.log(live_steps, stats, time.perf_counter() - t0)
         done_this_call += 1
         run_s = time.perf_counter() - run_start

@@ -7,7 +7,7 @@ import pytest
 
 import gee
 from rl import PPO, PPOConfig, beta
-from rl.ppo import (RolloutStorage, adaptive_lr, bootstrap_time_outs, explained_variance, gae, normalize,
+from rl.ppo import (RolloutStorage, adaptive_lr, linear_lr, bootstrap_time_outs, explained_variance, gae, normalize,
                     ppo_loss)
 
 
@@ -289,6 +289,23 @@ def test_fixed_schedule_keeps_the_learning_rate():
     assert ppo.update(st, np.random.default_rng(0))["learning_rate"] == 3e-3
     ppo = PPO(_small_ac(0), PPOConfig(schedule="adaptive", learning_rate=3e-3))
     assert ppo.update(st, np.random.default_rng(0))["learning_rate"] != 3e-3
+
+
+def test_linear_schedule_anneals_to_zero_at_the_last_iteration():
+    cfg = PPOConfig(schedule="linear", learning_rate=3e-4)
+    assert linear_lr(0.0, cfg) == 3e-4
+    assert linear_lr(0.25, cfg) == pytest.approx(2.25e-4)
+    assert linear_lr(999 / 1000, cfg) == pytest.approx(3e-7)        # last of 1000 updates: lr0 / 1000
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="progress"):
+            linear_lr(bad, cfg)
+    rng = np.random.default_rng(6)
+    st, _ = _fill_storage(rng, 4, 8, np.ones((4, 8), bool))
+    st.finish(np.zeros(8), PPOConfig())
+    ppo = PPO(_small_ac(0), cfg)
+    # the KL of each minibatch does not move it: the lr of the whole update is lr0 * (1 - progress)
+    assert ppo.update(st, np.random.default_rng(0), progress=0.5)["learning_rate"] == pytest.approx(1.5e-4)
+    assert ppo.optimizer.lr == pytest.approx(1.5e-4)
 
 
 # ---------------------------------------------------------------- config

@@ -285,3 +285,14 @@ def test_a_resumed_run_marks_its_first_row_and_the_curves_draw_it(tmp_path):
     (tmp_path / "r" / "validation.csv").write_text("iteration,agent_steps,time_s,success_rate\n2,64,1.0,0.5\n")
     png = plot_learning_curves(s["csv"], tmp_path / "r" / "curves.png")
     assert os.path.getsize(png) > 10_000
+
+
+def test_linear_schedule_is_timed_by_the_run_and_survives_resume(tmp_path):
+    """lr of iteration i (1-based) is lr0 * (1 - (i - 1) / iterations), also after a resume."""
+    cfg = PPOConfig(num_steps_per_env=8, num_learning_epochs=2, num_mini_batches=2, schedule="linear",
+                    learning_rate=4e-3)
+    train(_env(), tmp_path / "r", 4, cfg, NET, seed=0, stop_after=2, verbose=False, plot=False)
+    train(_env(), tmp_path / "r", 4, cfg, NET, seed=0, resume=True, verbose=False, plot=False)
+    with open(tmp_path / "r" / "progress.csv") as f:
+        lrs = [float(r["learning_rate"]) for r in csv.DictReader(f)]
+    assert lrs == pytest.approx([4e-3, 3e-3, 2e-3, 1e-3])
