@@ -41,6 +41,7 @@ from gee.checkpoint import write_json_atomic
 from multientity.evaluation import SampledActions, run_episodes_batched, summarize
 from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
+from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
@@ -69,6 +70,20 @@ def add_arguments(parser):
                         help="robots per episode: N or MIN-MAX (default: navigation 1-4, centroid 1-6)")
     parser.add_argument("--goals", default="1-4", help="goals per episode (navigation): N or MIN-MAX")
     parser.add_argument("--boxes", default="1-4", help="boxes per episode (packing): N or MIN-MAX")
+    parser.add_argument("--opponents", default="0-3", help="soccer: opponents per match: N or MIN-MAX")
+    parser.add_argument("--opponent", choices=("self-play", "bot", "still"), default="self-play",
+                        help="soccer: who the opponents are in training: snapshots of the learner (rl/selfplay.py), "
+                             "the scripted bot, or robots that stand still (default %(default)s)")
+    parser.add_argument("--unaware", action="store_true",
+                        help="soccer: the neighbour-unaware ablation (no teammates or opponents observed)")
+    parser.add_argument("--pool-size", type=int, default=SelfPlayConfig.pool_size,
+                        help="self-play: snapshots kept in the opponent pool (FIFO)")
+    parser.add_argument("--win-threshold", type=float, default=SelfPlayConfig.win_threshold,
+                        help="self-play: win rate vs the pool that lets a new snapshot join")
+    parser.add_argument("--snapshot-min-iterations", type=int, default=SelfPlayConfig.min_iterations,
+                        help="self-play: iterations between two snapshots joining, at least")
+    parser.add_argument("--match-window", type=int, default=SelfPlayConfig.window,
+                        help="self-play: matches the win rate vs the pool is measured over")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
     parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default="geodesic",
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
@@ -92,7 +107,8 @@ def add_arguments(parser):
                         help="every N iterations, save a snapshot and evaluate it on --validate-episodes "
                              "episodes into validation.csv (0: never): navigation on the cross-corridor test "
                              "layout (seeds --validate-seed + k), packing with 4 robots x 4 boxes over the "
-                             "full spawn range (one episode per env of a VecEnv seeded --validate-seed)")
+                             "full spawn range, soccer 3 vs the scripted bot's 3 (both: one episode per env "
+                             "of a VecEnv seeded --validate-seed)")
     parser.add_argument("--validate-episodes", type=int, default=50)
     parser.add_argument("--validate-seed", type=int, default=5000)
     group = parser.add_argument_group("PPO (rl.PPOConfig; unset flags keep its defaults)")
@@ -116,8 +132,12 @@ def add_arguments(parser):
 
 
 def env_options_from_args(args) -> dict:
-    robots = args.robots or {"centroid": "1-6"}.get(args.task, "1-4")
+    robots = args.robots or {"centroid": "1-6", "soccer": "1-3"}.get(args.task, "1-4")
     opts = {"n_robots": parse_range(robots)}
+    if args.task == "soccer":
+        opts["n_opponents"] = parse_range(args.opponents)
+        if args.unaware:
+            opts.update(observe_teammates=False, observe_opponents=False)
     if args.task == "navigation":
         opts.update(n_goals=parse_range(args.goals), terrain=args.terrain)
         if getattr(args, "shaping_metric", None):
@@ -169,6 +189,23 @@ def packing_validation(env_options: dict, episodes: int, seed: int):
     return validate
 
 
+def soccer_validation(env_options: dict, episodes: int, seed: int):
+    """Policy -> win / draw / loss rates (``success_rate`` is the win rate) of 3 robots against the
+    scripted bot's 3 (the fixed yardstick of self-play), the first match of each env of a VecEnv
+    of ``episodes`` envs seeded ``seed``, Beta-mean actions."""
+    if episodes < 1:
+        raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
+    kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_opponents", "opponent")}
+    kw.update(n_robots=3, n_opponents=3, opponent="bot")
+
+    def validate(policy):
+        venv = sim.make_vec("soccer", n_envs=episodes, seed=seed, record=False, **kw)
+        eps = evaluate(policy, venv)["first_episodes"]
+        rates = {f"{o}_rate_bot": float(np.mean([e["outcome"] == o for e in eps])) for o in ("win", "draw", "loss")}
+        return dict(success_rate=rates["win_rate_bot"], **rates)
+    return validate
+
+
 def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     """Policy -> {success_rate, goals_reached_fraction, completion_time_mean_s} on the paper's
     test layout (4 robots in one corner room, goals in the other three), episodes
@@ -197,7 +234,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order", "dtype",
-                "seed") + tuple(
+                "seed", "opponents", "opponent", "unaware", "pool_size", "win_threshold",
+                "snapshot_min_iterations", "match_window") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -282,7 +320,13 @@ def run(args) -> int:
         env_options.setdefault("reward_form", "potential")
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     # record=False: training never renders, so no per-step snapshots (not an env option of the policy)
+    if args.task == "soccer" and args.opponent != "self-play":
+        env_options["opponent"] = args.opponent
     venv = sim.make_vec(args.task, n_envs=args.envs, seed=args.seed, record=False, **env_options)
+    if args.task == "soccer" and args.opponent == "self-play":
+        venv = SelfPlayVecEnv(venv, SelfPlayConfig(pool_size=args.pool_size, win_threshold=args.win_threshold,
+                                                   min_iterations=args.snapshot_min_iterations,
+                                                   window=args.match_window, seed=args.seed))
     cfg_kw = {"num_steps_per_env": args.steps_per_env}
     for f in dataclasses.fields(PPOConfig):
         if f.name != "num_steps_per_env" and getattr(args, f.name, None) is not None:
@@ -296,9 +340,10 @@ def run(args) -> int:
         write_json_atomic(out / "run.json", {"command": "multientity train", "settings": settings, **extra})
     validate = None
     if args.validate_every:
-        if args.task not in ("navigation", "packing"):
-            raise ValueError("--validate-every: validation episodes exist for navigation and packing only")
-        make = cross_corridor_validation if args.task == "navigation" else packing_validation
+        if args.task not in ("navigation", "packing", "soccer"):
+            raise ValueError("--validate-every: validation episodes exist for navigation, packing and soccer only")
+        make = {"navigation": cross_corridor_validation, "packing": packing_validation,
+                "soccer": soccer_validation}[args.task]
         validate = make(env_options, args.validate_episodes, args.validate_seed)
     summary = train(venv, out, iterations=args.iterations, config=config, network=network, resume=args.resume,
                     seed=args.seed, checkpoint_every=args.checkpoint_every, extra_spec=extra,

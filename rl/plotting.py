@@ -28,7 +28,8 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
     """Plot return, success (+ validation, curriculum level), episode length, losses, KL/lr, entropy.
 
     csv_path: a trainer ``progress.csv``; a ``validation.csv`` beside it adds the
-    validation success as markers. Episode statistics are drawn once the
+    validation success as markers (for soccer: the win rate against the scripted bot), and a
+    self-play run's win rate against its opponent pool is drawn beside the training success. Episode statistics are drawn once the
     window holds ``min_episodes`` ended episodes (the first rows average one
     or two episodes), raw (thin) with a trailing mean over ~2 % of the run on
     top; dashed vertical lines mark resumes from a checkpoint. The x axis is
@@ -58,6 +59,8 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
     episodic(ax, "success_rate", "success rate", label="training (window)")
     if np.isfinite(col.get("goal_fraction_mean", np.full(len(x), np.nan))).any():
         episodic(ax, "goal_fraction_mean", "success rate", color="C2", label="goals reached (window)")
+    if np.isfinite(col.get("pool_win_rate", np.full(len(x), np.nan))).any():       # self-play (rl/selfplay.py)
+        ax.plot(x, col["pool_win_rate"], color="C1", lw=1.2, label="win rate vs the pool (window)")
     val = os.path.join(os.path.dirname(os.path.abspath(csv_path)), "validation.csv")
     if os.path.isfile(val):
         vrows = read_csv(val)

@@ -76,10 +76,15 @@ def _fmt_eta(s: float) -> str:
     return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def write_csv_atomic(path, rows, fieldnames=CSV_FIELDS):
+def write_csv_atomic(path, rows, fieldnames=None):
     """Write ``rows`` (dicts) to the CSV file ``path`` whole, via a temporary file and
     ``os.replace``: a crash never leaves a partial file (nor the temporary one).
-    Missing keys are left empty."""
+    Missing keys are left empty. fieldnames None: :data:`CSV_FIELDS`, then any other key
+    of the rows (e.g. a venv's ``after_update`` columns) in order of appearance."""
+    if fieldnames is None:
+        fieldnames = list(CSV_FIELDS)
+        for row in rows:
+            fieldnames += [k for k in row if k not in fieldnames]
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fieldnames)
         w.writeheader()
@@ -115,6 +120,8 @@ class Run:
                      if config.normalize_observations else None)
         self.scaler = RewardScaler(int(venv.n_slots), config.gamma) if config.scale_rewards else None
         self.storage = RolloutStorage(config.num_steps_per_env, list(self.dims["entity_dims"]), obs_dtype=ac.dtype)
+        if hasattr(venv, "attach_learner"):     # e.g. self-play (rl/selfplay.py): its pool snapshots this network
+            venv.attach_learner(ac, self.norm, self.low, self.high)
         self.window = collections.deque(maxlen=int(opts.stats_window))
         self.iteration = self.agent_steps = self.env_steps = 0
         self.elapsed = 0.0                      # training wall time (s), validation excluded
@@ -167,6 +174,13 @@ class Run:
         for values in zip(*(arrays[f"window/{k}"] for k in WINDOW_FIELDS)):
             run.window.append((float(values[0]), bool(values[1]), float(values[2]), float(values[3]),
                                float(values[4])))
+        if hasattr(venv, "load_trainer_state"):
+            venv.attach_learner(run.ac, run.norm, run.low, run.high)      # the restored normaliser
+            if "venv_trainer_state" not in spec:
+                raise ValueError(f"checkpoint {path!r} holds no state for {type(venv).__name__} "
+                                 f"(it was trained without it)")
+            venv.load_trainer_state({k[len("venv_trainer/"):]: v for k, v in arrays.items()
+                                     if k.startswith("venv_trainer/")}, spec["venv_trainer_state"])
         run.obs = run._restore_env(spec, arrays)
         run.just_resumed = True
         if os.path.exists(run.csv_path):        # keep the rows up to the checkpoint, verbatim
@@ -217,6 +231,9 @@ class Run:
         for j, (k, kind) in enumerate(zip(WINDOW_FIELDS, (float, bool, float, float, float))):
             arrays[f"window/{k}"] = np.array([x[j] for x in w], kind)
         sp = dict(self.spec(), rng_state=self.rng.bit_generator.state)
+        if hasattr(self.venv, "trainer_state"):          # e.g. the self-play pool, its RNG and counters
+            venv_arrays, sp["venv_trainer_state"] = self.venv.trainer_state()
+            arrays.update({f"venv_trainer/{k}": v for k, v in venv_arrays.items()})
         if hasattr(self.venv, "get_state"):
             env_arrays, sp["env_state"] = self.venv.get_state()
             arrays.update({f"env/{k}": v for k, v in env_arrays.items()})
@@ -247,6 +264,8 @@ class Run:
         self.just_resumed = False
         row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
                                           "explained_variance", "learning_rate", "grad_norm")})
+        extra = self.venv.after_update(self.iteration) if hasattr(self.venv, "after_update") else {}
+        row.update(extra)                        # e.g. self-play: win rates vs the pool, pool size
         self.rows.append(row)
         write_csv_atomic(self.csv_path, self.rows)
         return row

@@ -5,6 +5,8 @@ import pathlib
 import subprocess
 import sys
 
+import pytest
+
 from multientity import cli
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -199,13 +201,36 @@ def test_train_packing_validates_on_4_by_4_full_range_and_centroid_refuses(tmp_p
                      "--validate-episodes", "2", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "validation.csv")))
     assert len(rows) == 1 and rows[0]["iteration"] == "2"
-    assert {"success_rate", "boxes_in_site_fraction", "completion_time_mean_s"} <= set(rows[0])
+    assert {"success_rate", "boxes_in_site_fraction", "completion_time_mean_s", "success_rate_sampled",
+            "boxes_in_site_fraction_sampled"} <= set(rows[0])
     assert 0.0 <= float(rows[0]["boxes_in_site_fraction"]) <= 1.0
     assert (out / "snapshots" / "it_000002.npz").is_file()
     capsys.readouterr()
     assert cli.main(["train", "centroid", "--iterations", "1", "--validate-every", "1",
                      "--out", str(tmp_path / "c")]) == 2
-    assert "navigation and packing only" in capsys.readouterr().err
+    assert "navigation, packing and soccer only" in capsys.readouterr().err
+
+
+def test_train_soccer_self_play_logs_the_pool_and_validates_against_the_bot(tmp_path):
+    import csv
+    import json
+    out = tmp_path / "soc"
+    small = ["--envs", "2", "--steps-per-env", "16", "--num-mini-batches", "2", "--num-learning-epochs", "1"]
+    assert cli.main(["train", "soccer", "--iterations", "2", "--validate-every", "2", "--validate-episodes", "2",
+                     "--out", str(out)] + small) == 0
+    rows = list(csv.DictReader(open(out / "progress.csv")))
+    assert rows[-1]["pool_size"] == "1" and "pool_win_rate" in rows[-1]
+    val = list(csv.DictReader(open(out / "validation.csv")))
+    rates = [float(val[0][f"{o}_rate_bot"]) for o in ("win", "draw", "loss")]
+    assert sum(rates) == pytest.approx(1.0) and float(val[0]["success_rate"]) == rates[0]
+    opts = json.loads((out / "run.json").read_text())["env_options"]
+    assert opts["n_opponents"] == [0, 3] and "opponent" not in opts
+    # the unaware ablation stores its flags; a fixed opponent is an env option
+    out2 = tmp_path / "unaware"
+    assert cli.main(["train", "soccer", "--iterations", "1", "--unaware", "--opponent", "bot",
+                     "--out", str(out2)] + small) == 0
+    opts = json.loads((out2 / "run.json").read_text())["env_options"]
+    assert opts["observe_teammates"] is False and opts["observe_opponents"] is False and opts["opponent"] == "bot"
 
 
 def test_a_command_that_fails_its_checks_leaves_no_folder(tmp_path, capsys):

@@ -1,0 +1,204 @@
+"""Self-play for soccer: the learning team plays earlier snapshots of itself.
+
+The paper says only that "robots on the opponent team are equipped with
+earlier policies used against the training team". Made concrete here:
+
+- an **opponent pool** of at most ``pool_size`` snapshots of the learner
+  (parameters and observation statistics, copied); it starts with the
+  initial policy, and when it is full the oldest snapshot leaves (FIFO);
+- **a snapshot joins** after an update when the learner's win rate over its
+  last ``window`` matches against the pool reaches ``win_threshold`` and at
+  least ``min_iterations`` iterations have passed since the last one joined
+  (the window then starts afresh: the new snapshot is a new opponent);
+- **per match** (each env's episode) the opponent is the newest snapshot
+  with probability ``p_latest``, else one drawn uniformly from the pool;
+- opponents act **deterministically** (the Beta mean), and they live inside
+  the environment (:meth:`sim.soccer.SoccerEnv.set_opponent`), so only the
+  learning team's transitions reach PPO;
+- the pool, its RNG, the window and each env's current opponent are part of
+  the trainer's checkpoint and are restored bit for bit (episodes in flight
+  restart on resume, as for every pymunk task; each env keeps its opponent).
+
+:class:`SelfPlayVecEnv` wraps a soccer :class:`sim.vec.VecEnv` and speaks the
+trainer's optional venv hooks (``rl/run.py``): ``attach_learner`` (the
+network the pool snapshots), ``after_update`` (the snapshot rule; its dict
+joins the iteration's row of progress.csv), ``trainer_state`` /
+``load_trainer_state`` (the checkpoint). Everything else is the wrapped
+VecEnv's.
+
+Matches against zero opponents (the task trains on 0-3) are not counted as
+matches against the pool.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from gee.checkpoint import build_actor_critic
+from .normalizer import ObsNormalizer
+from .policy import Policy
+
+OUTCOMES = ("win", "draw", "loss")
+
+
+@dataclass
+class SelfPlayConfig:
+    """How the opponent pool grows and how opponents are drawn (module docstring)."""
+
+    pool_size: int = 8             # snapshots kept at most (FIFO: the oldest leaves)
+    p_latest: float = 0.5          # probability a match is against the newest snapshot (else uniform over the pool)
+    win_threshold: float = 0.6     # win rate vs the pool over the window that lets a snapshot join
+    min_iterations: int = 50       # iterations between two snapshots joining, at least
+    window: int = 200              # matches (with >= 1 opponent) the win rate is measured over
+    seed: int = 0                  # seed of the pool's RNG (opponent draws)
+
+    def __post_init__(self):
+        for name in ("pool_size", "min_iterations", "window"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"SelfPlayConfig.{name} must be an integer >= 1, got {v!r}")
+        for name in ("p_latest", "win_threshold"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
+                raise ValueError(f"SelfPlayConfig.{name} must be in [0, 1], got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ValueError(f"SelfPlayConfig.seed must be an integer, got {self.seed!r}")
+
+
+class SelfPlayVecEnv:
+    """A soccer VecEnv whose opponents are drawn per match from a pool of the learner's snapshots."""
+
+    def __init__(self, venv, config: SelfPlayConfig | None = None):
+        if getattr(venv, "task", None) != "soccer":
+            raise ValueError(f"self-play needs a soccer VecEnv, got task {getattr(venv, 'task', None)!r}")
+        self.venv, self.cfg = venv, config or SelfPlayConfig()
+        self.rng = np.random.default_rng(self.cfg.seed)
+        self.pool = []                                    # dicts: id, iteration, params, norm, policy
+        self.next_id = 0
+        self.assigned = [None] * venv.n_envs              # pool id each env plays its current match against
+        self.window = collections.deque(maxlen=self.cfg.window)   # outcomes of the last matches vs the pool
+        self.last_join = 0                                # iteration the newest snapshot joined
+        self.totals = dict.fromkeys(OUTCOMES, 0)          # matches vs the pool since the start
+        self._learner = None
+
+    def __getattr__(self, name):                          # the VecEnv protocol: the wrapped batch's
+        if name == "venv":
+            raise AttributeError(name)
+        return getattr(self.venv, name)
+
+    # ---- the pool ----------------------------------------------------------------
+    def attach_learner(self, ac, obs_norm, action_low, action_high):
+        """The network whose snapshots join the pool (called by the trainer before reset)."""
+        self._learner = (ac, obs_norm, np.asarray(action_low, float), np.asarray(action_high, float))
+
+    def _entry(self, pid, iteration, params, norm_state):
+        ac, _, low, high = self._learner
+        copy = build_actor_critic(ac.spec(), params, where=f"self-play snapshot {pid}")
+        norm = ObsNormalizer.from_state_dict(norm_state) if norm_state else None
+        return {"id": pid, "iteration": int(iteration), "params": {k: v.copy() for k, v in params.items()},
+                "norm": {k: np.array(v, copy=True) for k, v in norm_state.items()},
+                "policy": Policy(copy, low, high, {}, norm)}
+
+    def snapshot(self, iteration: int) -> int:
+        """Copy the learner into the pool (the oldest leaves when full); returns the new snapshot's id."""
+        if self._learner is None:
+            raise RuntimeError("attach_learner(ac, obs_norm, low, high) must come before the first snapshot")
+        ac, norm, _, _ = self._learner
+        entry = self._entry(self.next_id, iteration, ac.params, norm.state_dict() if norm is not None else {})
+        self.pool.append(entry)
+        if len(self.pool) > self.cfg.pool_size:
+            self.pool.pop(0)
+        self.next_id += 1
+        self.last_join = int(iteration)
+        return entry["id"]
+
+    def draw(self) -> dict:
+        """A pool entry for one match: the newest with probability p_latest, else uniform."""
+        if self.rng.random() < self.cfg.p_latest:
+            return self.pool[-1]
+        return self.pool[int(self.rng.integers(len(self.pool)))]
+
+    def _by_id(self, pid):
+        for entry in self.pool:
+            if entry["id"] == pid:
+                return entry
+        return None
+
+    def _assign(self, e, entry):
+        self.assigned[e] = entry["id"]
+        self.venv.envs[e].set_opponent(entry["policy"])
+
+    # ---- the VecEnv protocol ------------------------------------------------------
+    def reset(self):
+        """Every env gets an opponent (kept if it has one from a restored checkpoint), then the batch resets."""
+        if not self.pool:
+            self.snapshot(0)                              # the initial policy is the first opponent
+        for e in range(self.venv.n_envs):
+            entry = self._by_id(self.assigned[e]) if self.assigned[e] is not None else None
+            self._assign(e, entry if entry is not None else self.draw())
+        return self.venv.reset()
+
+    def step(self, actions):
+        """The batch's step; each ended match is scored against its opponent, which is then redrawn."""
+        obs, rew, term, trunc, info = self.venv.step(actions)
+        for ep in info["episodes"]:
+            if ep["n_opponents"] > 0:
+                self.window.append(ep["outcome"])
+                self.totals[ep["outcome"]] += 1
+            ep["opponent_id"] = self.assigned[ep["env"]]
+            self._assign(ep["env"], self.draw())          # from the next decision of its new match on
+        return obs, rew, term, trunc, info
+
+    def rates(self) -> dict:
+        """Win / draw / loss rates over the window (nan before any match against the pool)."""
+        n = len(self.window)
+        return {f"pool_{o}_rate": (sum(x == o for x in self.window) / n if n else float("nan")) for o in OUTCOMES}
+
+    def after_update(self, iteration: int) -> dict:
+        """The snapshot rule after iteration ``iteration``; returns the columns for progress.csv."""
+        r = self.rates()
+        joined = (len(self.window) == self.cfg.window and r["pool_win_rate"] >= self.cfg.win_threshold
+                  and iteration - self.last_join >= self.cfg.min_iterations)
+        if joined:
+            self.snapshot(iteration)
+            self.window.clear()
+        return dict(r, pool_size=len(self.pool), pool_newest_iteration=self.pool[-1]["iteration"],
+                    snapshot_joined=int(joined))
+
+    # ---- checkpoint ---------------------------------------------------------------
+    def trainer_state(self):
+        """(arrays, JSON-able dict) of everything above; :meth:`load_trainer_state` is its inverse."""
+        arrays = {}
+        for entry in self.pool:
+            arrays.update({f"pool/{entry['id']}/params/{k}": v for k, v in entry["params"].items()})
+            arrays.update({f"pool/{entry['id']}/norm/{k}": v for k, v in entry["norm"].items()})
+        state = {"config": dataclasses.asdict(self.cfg), "rng": self.rng.bit_generator.state,
+                 "pool": [[e["id"], e["iteration"]] for e in self.pool], "next_id": self.next_id,
+                 "assigned": self.assigned, "window": list(self.window), "last_join": self.last_join,
+                 "totals": self.totals}
+        return arrays, state
+
+    def load_trainer_state(self, arrays, state) -> None:
+        if self._learner is None:
+            raise RuntimeError("attach_learner(...) must come before load_trainer_state")
+        if state["config"] != dataclasses.asdict(self.cfg):
+            raise ValueError(f"the checkpoint's self-play config {state['config']} differs from this run's "
+                             f"{dataclasses.asdict(self.cfg)}")
+        if len(state["assigned"]) != self.venv.n_envs:
+            raise ValueError(f"self-play state is for {len(state['assigned'])} envs, this batch has "
+                             f"{self.venv.n_envs}")
+        self.rng.bit_generator.state = state["rng"]
+        self.pool = []
+        for pid, iteration in state["pool"]:
+            pre = f"pool/{pid}/"
+            params = {k[len(pre + "params/"):]: v for k, v in arrays.items() if k.startswith(pre + "params/")}
+            norm = {k[len(pre + "norm/"):]: v for k, v in arrays.items() if k.startswith(pre + "norm/")}
+            self.pool.append(self._entry(pid, iteration, params, norm))
+        self.next_id, self.last_join = int(state["next_id"]), int(state["last_join"])
+        self.assigned = list(state["assigned"])
+        self.window = collections.deque(state["window"], maxlen=self.cfg.window)
+        self.totals = dict(state["totals"])
