@@ -1,7 +1,7 @@
-"""``multientity reproduce navigation|packing``: a report from the shipped
+"""``multientity reproduce navigation|packing|soccer``: a report from the shipped
 checkpoints, beside the paper's numbers. Each report has its own options
 (``multientity reproduce packing --help``); packing's lives in
-``multientity/cmd_reproduce_packing.py``.
+``multientity/cmd_reproduce_packing.py``, soccer's in ``multientity/cmd_reproduce_soccer.py``.
 
     multientity reproduce navigation                   # runs/reproduce_navigation/navigation.md (+ navigation/)
     multientity reproduce navigation --episodes 20     # a quick look
@@ -34,7 +34,7 @@ from multientity.cli import report_folder
 from multientity.evaluation import make_agent, run_episodes, summarize
 from rl import load_policy
 
-HELP = "regenerate a report (navigation, packing) from the shipped checkpoints, beside the paper's numbers"
+HELP = "regenerate a report (navigation, packing, soccer) from the shipped checkpoints, beside the paper's numbers"
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PAPER_NAV = {"gee": (0.967, 20.3), "concat": (0.864, 22.7)}
 
@@ -48,6 +48,9 @@ def add_arguments(parser):
     _navigation_arguments(nav)
     pack = reports.add_parser("packing", help=cmd_reproduce_packing.HELP, description=cmd_reproduce_packing.HELP)
     cmd_reproduce_packing.add_arguments(pack)
+    from multientity import cmd_reproduce_soccer
+    soc = reports.add_parser("soccer", help=cmd_reproduce_soccer.HELP, description=cmd_reproduce_soccer.HELP)
+    cmd_reproduce_soccer.add_arguments(soc)
 
 
 def _navigation_arguments(parser):
@@ -128,6 +131,9 @@ def run(args) -> int:
     if args.what == "packing":
         from multientity import cmd_reproduce_packing
         return cmd_reproduce_packing.run(args)
+    if args.what == "soccer":
+        from multientity import cmd_reproduce_soccer
+        return cmd_reproduce_soccer.run(args)
     t_start = time.perf_counter()
     out = pathlib.Path(report_folder(args, "runs/reproduce_navigation", ROOT / "reports"))
     media = out / "navigation"

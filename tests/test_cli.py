@@ -269,3 +269,29 @@ def test_ctrl_c_says_what_was_saved_and_the_resume_works(tmp_path):
     assert cli.main(["train", "navigation", "--iterations", str(it + 1), "--resume", "--out", str(out)]) == 0
     rows = (out / "progress.csv").read_text().splitlines()
     assert rows[-1].split(",")[0] == str(it + 1)
+
+
+def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_path, capsys):
+    import json
+    small = ["--iterations", "1", "--envs", "2", "--steps-per-env", "8", "--num-mini-batches", "2",
+             "--num-learning-epochs", "1", "--opponent", "still"]
+    aware, unaware = tmp_path / "aware", tmp_path / "unaware"
+    assert cli.main(["train", "soccer", "--out", str(aware)] + small) == 0
+    assert cli.main(["train", "soccer", "--unaware", "--out", str(unaware)] + small) == 0
+    a, u = str(aware / "policy.npz"), str(unaware / "policy.npz")
+    out = tmp_path / "rep"
+    assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", u, "--matches", "1", "--no-gif",
+                     "--out", str(out)]) == 0
+    res = json.loads((out / "soccer" / "results.json").read_text())
+    assert set(res["pairings"]) == {"aware_vs_unaware", "unaware_vs_aware", "aware_vs_bot", "unaware_vs_bot",
+                                    "aware_vs_still", "unaware_vs_still"}
+    both = res["aware_vs_unaware_both_roles"]
+    assert both["matches"] == 2 and both["win"] + both["draw"] + both["loss"] == 2
+    assert "86.4%" in (out / "soccer.md").read_text()
+    capsys.readouterr()
+    assert cli.main(["reproduce", "soccer", "--aware", u, "--unaware", u, "--out", str(tmp_path / "x")]) == 2
+    assert "--aware" in capsys.readouterr().err
+    nav = str(ROOT / "checkpoints" / "navigation_gee.npz")
+    assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", nav, "--out", str(tmp_path / "y")]) == 2
+    assert "not a soccer one" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

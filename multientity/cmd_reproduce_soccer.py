@@ -1,0 +1,160 @@
+"""``multientity reproduce soccer``: the soccer report (paper § "Soccer", the neighbour-awareness
+study: an aware 3-vs-3 team beats a neighbour-unaware one in 86.4 % of matches).
+
+    multientity reproduce soccer                          # runs/reproduce_soccer/soccer.md (+ soccer/)
+    multientity reproduce soccer --matches 40             # a quick look
+    multientity reproduce soccer --update-reports         # regenerate the shipped reports/soccer.md
+
+With ``--aware`` (default ``checkpoints/soccer_gee.npz``) and ``--unaware``
+(``checkpoints/soccer_unaware.npz``), 3 robots against 3, Beta-mean actions on both sides,
+it plays ``--matches`` (200) matches of each pairing:
+
+- aware vs unaware, with the aware policy as the learning team and the unaware one as the
+  opponents, and the mirror (unaware as the team, aware as the opponents) on the same seeds:
+  the aware team's wins, draws and losses over both, with a Wilson 95 % interval of its win rate;
+- each policy against the scripted bot (``sim/soccer_bot.py``) and against robots that stand
+  still: the fixed yardsticks of training.
+
+Match k of a pairing is env k of a VecEnv seeded ``--seed`` (kick-off ball velocity and which side
+the team defends drawn per match), the same k for every pairing. One aware-vs-unaware match is
+rendered as a GIF. Nothing is written before the options and both checkpoints have been checked.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+
+import numpy as np
+
+import sim
+from gee.checkpoint import write_json_atomic, write_text_atomic
+from multientity.cli import report_folder
+from multientity.evaluation import wilson_interval
+from rl import evaluate, load_policy
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+HELP = "the soccer report: aware vs neighbour-unaware 3 v 3 matches, each against the bot and still robots"
+PAPER_AWARE_WIN = 0.864
+DEFAULTS = {"aware": ROOT / "checkpoints" / "soccer_gee.npz", "unaware": ROOT / "checkpoints" / "soccer_unaware.npz"}
+
+
+def add_arguments(parser):
+    parser.add_argument("--aware", default=str(DEFAULTS["aware"]), help="aware policy (default %(default)s)")
+    parser.add_argument("--unaware", default=str(DEFAULTS["unaware"]), help="unaware policy (default %(default)s)")
+    parser.add_argument("--matches", type=int, default=200, help="matches per pairing (default 200)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the matches' VecEnv (default 0)")
+    parser.add_argument("--no-gif", action="store_true", help="skip the GIF of one aware-vs-unaware match")
+    parser.add_argument("--out", default=None, help="report folder (default runs/reproduce_soccer)")
+    parser.add_argument("--update-reports", action="store_true", help="write reports/soccer.md and reports/soccer/")
+
+
+def load_soccer_policy(path, role):
+    policy = load_policy(path)
+    extra = policy.spec.get("extra", {})
+    if extra.get("task") != "soccer":
+        raise ValueError(f"--{role} {path}: a {extra.get('task')!r} policy, not a soccer one")
+    opts = extra.get("env_options", {})
+    aware = (opts.get("observe_teammates", True), opts.get("observe_opponents", True))
+    if (role == "aware") != all(aware):
+        raise ValueError(f"--{role} {path}: trained with observe_teammates/opponents = {aware}")
+    return policy, aware
+
+
+def _flags(aware):
+    return {"observe_teammates": aware[0], "observe_opponents": aware[1]}
+
+
+def play(team, opponent, matches, seed):
+    """Outcomes (list of 'win'/'draw'/'loss', team's side) of ``matches`` 3 v 3 matches.
+
+    team: (policy, aware flags); opponent: (policy, aware flags), or "bot" / "still"."""
+    policy, aware = team
+    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware))
+    if isinstance(opponent, str):
+        kw["opponent"] = opponent
+    else:
+        kw.update(opponent=opponent[0], opponent_observe_teammates=opponent[1][0],
+                  opponent_observe_opponents=opponent[1][1])
+    venv = sim.make_vec("soccer", n_envs=matches, seed=seed, **kw)
+    return [e["outcome"] for e in evaluate(policy, venv)["first_episodes"]]
+
+
+def tally(outcomes):
+    n = len(outcomes)
+    out = {o: sum(x == o for x in outcomes) for o in ("win", "draw", "loss")}
+    lo, hi = wilson_interval(out["win"], n)
+    return dict(out, matches=n, win_rate=out["win"] / n, win_ci95=[lo, hi])
+
+
+def _row(label, t):
+    lo, hi = t["win_ci95"]
+    return (f"| {label} | {t['matches']} | {t['win']} ({t['win'] / t['matches']:.1%}) | "
+            f"{t['draw']} ({t['draw'] / t['matches']:.1%}) | {t['loss']} ({t['loss'] / t['matches']:.1%}) | "
+            f"{100 * lo:.1f}-{100 * hi:.1f} % |")
+
+
+def run(args) -> int:
+    if args.matches < 1:
+        raise ValueError(f"--matches must be >= 1, got {args.matches}")
+    aware = load_soccer_policy(args.aware, "aware")
+    unaware = load_soccer_policy(args.unaware, "unaware")
+    out = pathlib.Path(report_folder(args, "runs/reproduce_soccer", ROOT / "reports"))
+    t0 = time.perf_counter()
+    res = {}
+    for key, team, opp in (("aware_vs_unaware", aware, unaware), ("unaware_vs_aware", unaware, aware),
+                           ("aware_vs_bot", aware, "bot"), ("unaware_vs_bot", unaware, "bot"),
+                           ("aware_vs_still", aware, "still"), ("unaware_vs_still", unaware, "still")):
+        res[key] = play(team, opp, args.matches, args.seed)
+        print(f"{key}: {tally(res[key])}", flush=True)
+    mirrored = [{"win": "loss", "loss": "win", "draw": "draw"}[o] for o in res["unaware_vs_aware"]]
+    both = tally(res["aware_vs_unaware"] + mirrored)
+    tallies = {k: tally(v) for k, v in res.items()}
+    (out / "soccer").mkdir(parents=True, exist_ok=True)
+    gif = None
+    if not args.no_gif:
+        env = sim.make("soccer", n_robots=3, n_opponents=3, record=True, opponent=unaware[0],
+                       opponent_observe_teammates=False, opponent_observe_opponents=False, **_flags(aware[1]))
+        obs = env.reset(seed=args.seed)
+        while not env.done:
+            obs = env.step(aware[0].act(obs, deterministic=True))[0]
+        gif = env.render(out / "soccer" / "aware_vs_unaware.gif")
+    summary = {"aware": str(args.aware), "unaware": str(args.unaware), "matches": args.matches, "seed": args.seed,
+               "aware_vs_unaware_both_roles": both, "pairings": tallies, "paper_aware_win_rate": PAPER_AWARE_WIN,
+               "seconds": time.perf_counter() - t0}
+    write_json_atomic(out / "soccer" / "results.json", summary)
+    lo, hi = both["win_ci95"]
+    verdict = ("inside" if lo <= PAPER_AWARE_WIN <= hi else "above" if PAPER_AWARE_WIN > hi else "below")
+    lines = [
+        "# Soccer: the neighbour-awareness study",
+        "",
+        "Generated by `multientity reproduce soccer"
+        + (f" --matches {args.matches}" if args.matches != 200 else "") + "` from "
+        f"`{pathlib.Path(args.aware).name}` (aware) and `{pathlib.Path(args.unaware).name}` (unaware); "
+        "3 robots against 3, Beta-mean actions on both sides, match k of every pairing from the same seed.",
+        "",
+        "## Aware against unaware",
+        "",
+        f"Over both roles ({both['matches']} matches: the aware policy as the learning team, then as the "
+        f"opponents on the same seeds), the aware team won **{both['win_rate']:.1%}** "
+        f"(95 % interval {100 * lo:.1f}-{100 * hi:.1f} %), drew {both['draw'] / both['matches']:.1%} and lost "
+        f"{both['loss'] / both['matches']:.1%}. The paper reports {PAPER_AWARE_WIN:.1%}, which lies {verdict} "
+        "that interval.",
+        "",
+        "| team vs opponents | matches | team wins | draws | team losses | win rate 95 % |",
+        "|---|---|---|---|---|---|",
+        _row("aware vs unaware", tallies["aware_vs_unaware"]),
+        _row("unaware vs aware", tallies["unaware_vs_aware"]),
+        _row("aware vs the bot", tallies["aware_vs_bot"]),
+        _row("unaware vs the bot", tallies["unaware_vs_bot"]),
+        _row("aware vs still robots", tallies["aware_vs_still"]),
+        _row("unaware vs still robots", tallies["unaware_vs_still"]),
+        "",
+        "A draw is a match that reaches the time limit (45 s) without a goal.",
+    ]
+    if gif is not None:
+        lines += ["", f"![aware (blue) against unaware (purple)](soccer/{pathlib.Path(gif).name})"]
+    write_text_atomic(out / "soccer.md", "\n".join(lines) + "\n")
+    print(f"report: {out / 'soccer.md'}")
+    return 0
