@@ -153,6 +153,19 @@ WRONG = [
         "exercise (my_saliency): boxes S at two identical entities",
         edits=(("share = won / np.maximum(won.sum(axis=1, keepdims=True), 1)",
                 "share = ((np.cumsum(won, axis=1) == 1) & won).astype(float)"),)),
+    # 08: soccer reward terms and the self-play draw
+    WrongImplementation(
+        "08-ball-velocity-towards-own-side", "08_soccer_selfplay.py", 0, "check_reward_terms(my_reward_terms)",
+        "exercise 1 (my_reward_terms): ball_velocity",
+        edits=(("to_goal = np.asarray(attack_goal, float) - ball_pos", "to_goal = ball_pos - np.asarray(attack_goal, float)"),)),
+    WrongImplementation(
+        "08-neighbour-term-counts-the-robot-itself", "08_soccer_selfplay.py", 0, "check_reward_terms(my_reward_terms)",
+        "exercise 1 (my_reward_terms): neighbor", edits=(("    np.fill_diagonal(gaps, np.inf)\n", ""),)),
+    WrongImplementation(
+        "08-newest-gets-only-p", "08_soccer_selfplay.py", 1, "check_draw_probabilities(draw_probabilities)",
+        "exercise 2 (draw_probabilities): K=",
+        edits=(("probs = np.full(K, (1.0 - p_latest) / K)", "probs = np.full(K, (1.0 - p_latest) / max(K - 1, 1))"),
+               ("probs[-1] += p_latest", "probs[-1] = p_latest"))),
 ]
 
 
