@@ -93,7 +93,7 @@ def claims(grid: dict) -> list[str]:
         cells = [grid[(r, b)] for r in robots]
         success_t[b] = trend(robots, [s["success_rate"] for s in cells])
         time_t[b] = trend(robots, [_time(s) for s in cells])
-        gains[b] = cells[-1]["success_rate"] - cells[0]["success_rate"]
+        gains[b] = (cells[-1]["success_rate"] - cells[0]["success_rate"], gain_variance(cells[0], cells[-1]))
         speedups[b] = elasticity([(r, _time(s)) for r, s in zip(robots, cells) if _time(s) is not None])
         lo0, hi0 = cells[0]["success_ci95"]
         lo1, hi1 = cells[-1]["success_ci95"]
@@ -154,22 +154,48 @@ def _span(bs):
     return f"{bs[0]} box{'es' if bs[0] > 1 else ''}" if len(bs) == 1 else f"{bs[0]}–{bs[-1]} boxes"
 
 
+def gain_variance(a: dict, b: dict) -> float:
+    """Variance of the difference of two cells' success rates (independent binomials), each rate
+    estimated as (successes + 1) / (episodes + 2) so that a cell at 0 % or 100 % keeps a variance."""
+    def var(c):
+        p = (c["successes"] + 1) / (c["episodes"] + 2)
+        return p * (1 - p) / c["episodes"]
+    return var(a) + var(b)
+
+
+def gain_test(gains: dict, few, many) -> dict:
+    """Mean success gains of the box counts ``few`` and ``many`` (``gains[b] = (gain, variance)``), and
+    z-scores of the many-box mean gain and of its difference from the few-box one (normal
+    approximation; |z| > 1.96 is p < 0.05 two-sided)."""
+    g_few, g_many = np.mean([gains[b][0] for b in few]), np.mean([gains[b][0] for b in many])
+    v_few = sum(gains[b][1] for b in few) / len(few) ** 2
+    v_many = sum(gains[b][1] for b in many) / len(many) ** 2
+    return {"few": float(g_few), "many": float(g_many), "z_many": float(g_many / np.sqrt(v_many)),
+            "z_diff": float((g_many - g_few) / np.sqrt(v_many + v_few))}
+
+
+Z_LEVEL = 1.96            # |z| of p = 0.05, two-sided
+
+
 def _especially(boxes, gains, speedups, robots):
     if len(boxes) < 2:
         return "needs at least two box counts."
     half = len(boxes) // 2
     few, many = boxes[:half], boxes[half:]
-    g_few, g_many = np.mean([gains[b] for b in few]), np.mean([gains[b] for b in many])
+    t = gain_test(gains, few, many)
+    g_few, g_many = t["few"], t["many"]
     s_few = [speedups[b][0] for b in few if speedups[b]]
     s_many = [speedups[b][0] for b in many if speedups[b]]
     if g_many > 0 and g_many > g_few:
-        word = "holds"
+        word = ("holds (both z > 1.96, p < 0.05)" if min(t["z_many"], t["z_diff"]) > Z_LEVEL
+                else "goes the claimed way but is not significant (needs both z > 1.96, p < 0.05)")
     elif g_many <= 0:
         word = "does not hold (more robots do not raise success with many boxes)"
     else:
         word = "does not hold"
     text = (f"the success gain from {robots[0]} to {robots[-1]} robots averages {100 * g_many:+.0f} points for "
-            f"{_span(many)} against {100 * g_few:+.0f} points for {_span(few)}, so for success it {word}")
+            f"{_span(many)} (z = {t['z_many']:+.2f} against no gain) against {100 * g_few:+.0f} points for "
+            f"{_span(few)} (difference z = {t['z_diff']:+.2f}), so for success it {word}")
     if s_few and s_many:
         holds = np.mean(s_many) < min(np.mean(s_few), 0.0)
         text += (f"; the time elasticity d log t / d log R (−1: twice the robots, half the time) averages "

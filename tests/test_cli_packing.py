@@ -175,6 +175,28 @@ def test_claims_say_where_a_trend_does_not_hold():
     assert packing_report.elasticity([(1, 8.0), (2, 4.0), (4, 2.0)])[0] == pytest.approx(-1.0)
 
 
+def test_claim_3_needs_a_significant_gain_for_many_boxes():
+    def cell(wins, n=20):
+        return packing_report.summarize_cell(
+            [{"success": k < wins, "completion_time_s": 10.0 if k < wins else None, "boxes_in_site": 1,
+              "n_boxes": 1} for k in range(n)])
+    def claim3(gain_many):
+        grid = {}
+        for b in (1, 2, 3, 4):
+            few = b <= 2
+            grid[(1, b)] = cell(10)
+            grid[(3, b)] = cell(10 if few else 10 + gain_many)
+        return next(l for l in packing_report.claims(grid) if l.startswith("3."))
+    # +1 episode of 20 in each many-box row: the claimed direction, far from significant
+    assert "goes the claimed way but is not significant" in claim3(1)
+    # +9 of 20: z of the mean gain and of the difference both above 1.96
+    assert "so for success it holds (both z > 1.96" in claim3(9)
+    t = packing_report.gain_test({1: (0.0, 0.01), 2: (0.5, 0.01)}, [1], [2])
+    assert t["z_many"] == pytest.approx(5.0) and t["z_diff"] == pytest.approx(0.5 / np.sqrt(0.02))
+    # a cell at 100 % keeps a variance (rule of succession), so z stays finite
+    assert packing_report.gain_variance(cell(20), cell(20)) > 0
+
+
 def test_saliency_observations_on_a_constructed_episode():
     """Robot 1 pushes box 0 from t = 0.5 s; box 1 is in the site from t = 3 s (the last-box phase);
     robot 0, whose saliency points at robot 1 and box 0 throughout, joins it at t = 4 s."""
