@@ -69,6 +69,15 @@ lingering with these scales), each term in ``info["reward_terms"]``; the
 opponents' reward from their side is ``info["opponent_reward"]`` (its
 termination is minus the learning team's). Robot-ball contacts of the
 decision: ``info["ball_touch"] (A,)``, ``info["opponent_ball_touch"] (O,)``.
+
+Optional shaping, not in the paper (``ball_shaping`` > 0, per metre; off by
+default): the term ``ball_approach = ball_shaping * (gamma Phi' - Phi)`` with
+``Phi = -`` the distance (m) from the team's nearest robot to the ball and
+``Phi' = 0`` once a goal ends the match (``gamma`` = ``reward_gamma``). Being
+potential-based (Ng, Harada & Russell 1999) it changes no policy's ranking;
+it only tells robots that have never touched the ball where it is, which the
+paper's terms do not (the first self-play run with them alone scored no goal
+in 250 matches, ``docs/soccer.md``).
 """
 
 from __future__ import annotations
@@ -122,7 +131,8 @@ class SoccerEnv:
     ``opponent_observe_opponents`` (None: as the learning team),
     ``time_limit_s`` (45), ``defend_side`` (``"random"``, ``"left"``,
     ``"right"``), ``ball_speed`` (min, max) m/s at kick-off,
-    ``history_steps`` / ``history_stride``, ``reward_scales`` dict, ``record``
+    ``history_steps`` / ``history_stride``, ``reward_scales`` dict,
+    ``ball_shaping`` (per metre, 0: off) with ``reward_gamma`` (module docstring), ``record``
     (keep snapshots for :meth:`render`).
     """
 
@@ -132,7 +142,8 @@ class SoccerEnv:
     def __init__(self, n_robots=(1, 3), n_opponents=(0, 3), seed=None, opponent="still", bot_strength=1.0,
                  observe_teammates=True, observe_opponents=True, opponent_observe_teammates=None,
                  opponent_observe_opponents=None, time_limit_s=45.0, defend_side="random", ball_speed=(0.5, 2.0),
-                 history_steps=3, history_stride=5, reward_scales=None, record=True):
+                 history_steps=3, history_stride=5, reward_scales=None, ball_shaping=0.0, reward_gamma=0.99,
+                 record=True):
         self.robot_range = _count_range("n_robots", n_robots, 1, MAX_TEAM)
         self.opponent_range = _count_range("n_opponents", n_opponents, 0, MAX_TEAM)
         if not (isinstance(bot_strength, (int, float, np.integer, np.floating)) and 0 <= bot_strength <= 1):
@@ -150,6 +161,11 @@ class SoccerEnv:
         if int(history_steps) < 0 or int(history_stride) < 1:
             raise ValueError(f"history_steps >= 0 and history_stride >= 1 required, "
                              f"got {history_steps!r}, {history_stride!r}")
+        if not (isinstance(ball_shaping, (int, float, np.integer, np.floating)) and 0 <= ball_shaping < np.inf):
+            raise ValueError(f"ball_shaping must be a finite number >= 0 (per metre), got {ball_shaping!r}")
+        if not (isinstance(reward_gamma, (int, float, np.integer, np.floating)) and 0 < reward_gamma <= 1):
+            raise ValueError(f"reward_gamma must be in (0, 1], got {reward_gamma!r}")
+        self.ball_shaping, self.reward_gamma = float(ball_shaping), float(reward_gamma)
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
         if unknown:
             raise ValueError(f"reward_scales: unknown terms {sorted(unknown)}; known: {list(DEFAULT_SCALES)}")
@@ -396,6 +412,18 @@ def scored(p0, p1, goal, radius=GOAL_RADIUS):
     return np.hypot(q[:, 0], q[:, 1]) <= radius
 
 
+def ball_potential(envs, robot_pos, ball_pos):
+    """The optional shaping's potential ``Phi = -min_i |p_i - p_ball|`` (m) of each side: (2E,), rows
+    0..E-1 the learning teams, E..2E-1 the opponents (0 for a side without robots). robot_pos: one
+    (A_e + O_e, 2) array per env, ball_pos (E, 2), world frame."""
+    out = np.zeros(2 * len(envs))
+    for e, (env, p, b) in enumerate(zip(envs, robot_pos, ball_pos)):
+        for side, rows in ((0, p[:env.n_agents]), (1, p[env.n_agents:])):
+            if len(rows):
+                out[side * len(envs) + e] = -np.sqrt(((rows - b) ** 2).sum(axis=1)).min()
+    return out
+
+
 def step_batch(envs, actions):
     """Step several SoccerEnvs (same options) by one decision; rewards computed at once.
 
@@ -409,12 +437,14 @@ def step_batch(envs, actions):
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
-        if (env.dt, env.scales) != (e0.dt, e0.scales):
-            raise ValueError("step_batch: the envs must share dt and reward scales")
+        if (env.dt, env.scales, env.ball_shaping, env.reward_gamma) != (e0.dt, e0.scales, e0.ball_shaping,
+                                                                         e0.reward_gamma):
+            raise ValueError("step_batch: the envs must share dt, reward scales, ball_shaping and reward_gamma")
         env.check_actions(a)
     opp = opponent_commands(envs)
     worlds = [env.world for env in envs]
     ball0 = np.stack([w.ball_pos for w in worlds])
+    phi0 = ball_potential(envs, [w.robot_pos.copy() for w in worlds], ball0) if e0.ball_shaping else None
     for env, w, a, o in zip(envs, worlds, actions, opp):
         cmd = np.concatenate([np.clip(np.asarray(a, dtype=np.float64), e0.action_low, e0.action_high),
                               clip_command(o)])
@@ -437,6 +467,9 @@ def step_batch(envs, actions):
     pos = padded(live, [w.robot_pos[:env.n_agents] for env, w in zip(envs, worlds)]
                  + [w.robot_pos[env.n_agents:] for env, w in zip(envs, worlds)])
     both = reward_terms_batch(pos, live, ball, ball_v, attack, np.concatenate([result, -result]), e0.dt, e0.scales)
+    if phi0 is not None:       # gamma Phi' - Phi, Phi' = 0 once a goal ends the match (Ng et al. 1999)
+        phi1 = np.where(np.tile(result != 0, 2), 0.0, ball_potential(envs, [w.robot_pos for w in worlds], ball[:E]))
+        both["ball_approach"] = e0.ball_shaping * (e0.reward_gamma * phi1 - phi0)
     terms, oterms = {k: v[:E] for k, v in both.items()}, {k: v[E:] for k, v in both.items()}
     reward = sum(terms.values())
     truncated = np.zeros(len(envs), bool)

@@ -223,6 +223,41 @@ def test_finishing_beats_lingering_for_any_time_left_with_the_papers_scales():
     assert 1 - linger / finish == pytest.approx(0.9982, abs=1e-4)
 
 
+def test_ball_shaping_is_off_by_default_and_telescopes_to_minus_the_first_potential():
+    """ball_approach = s (gamma Phi' - Phi), Phi = -(nearest robot to the ball): its discounted sum over a
+    match is -Phi_0 + gamma^T Phi_T, Phi_T = 0 after a goal; the opponents get theirs."""
+    env = soccer(n_robots=2, n_opponents=1, opponent="still")
+    env.reset(seed=0)
+    assert "ball_approach" not in env.step(_zeros(env))[4]["reward_terms"]        # the paper's terms only
+    for gamma, match in ((0.99, "draw"), (0.95, "draw"), (0.99, "win")):
+        env = soccer(n_robots=2, n_opponents=1, opponent="still", ball_shaping=2.0, reward_gamma=gamma,
+                     time_limit_s=6.0)
+        if match == "win":       # the ball rolls into the attacked goal while the robots drive at it
+            env.reset_to([[4.0, 2.0], [4.0, -2.0]], [0.0, 0.0], [[-6.0, 0.0]], [0.0], [6.0, 0.0], [3.0, 0.0],
+                         defend_side="left")
+        else:
+            env.reset(seed=1)
+        w, R = env.world, env.n_agents
+
+        def phi(team):
+            rows = w.robot_pos[:R] if team else w.robot_pos[R:]
+            return -np.min(np.hypot(*(rows - w.ball_pos).T))
+        phi0, ophi0, total, ototal, k = phi(True), phi(False), 0.0, 0.0, 0
+        while not env.done:
+            info = env.step(np.tile([1.0, 0.0, 0.0], (R, 1)))[4]
+            total += gamma ** k * info["reward_terms"]["ball_approach"]
+            ototal += gamma ** k * info["opponent_reward_terms"]["ball_approach"]
+            k += 1
+        assert env.outcome == match
+        end, oend = (0.0, 0.0) if match == "win" else (phi(True), phi(False))
+        assert total == pytest.approx(2.0 * (-phi0 + gamma ** k * end), rel=1e-9, abs=1e-9)
+        assert ototal == pytest.approx(2.0 * (-ophi0 + gamma ** k * oend), rel=1e-9, abs=1e-9)
+    for bad in ({"ball_shaping": -1.0}, {"ball_shaping": float("inf")}, {"reward_gamma": 0.0},
+                {"reward_gamma": 1.5}):
+        with pytest.raises(ValueError, match=list(bad)[0]):
+            soccer(**bad)
+
+
 # ---- observation ------------------------------------------------------------------------------
 def test_observation_shapes_and_the_ball_straight_ahead_at_plus_x():
     """Team robot 0 at (2, 1) facing north; the ball 3 m north of it, rolling south at 1 m/s."""
