@@ -38,6 +38,8 @@ def add_arguments(parser):
                         help="a recipe's label and its runs (training folders or validation CSVs)")
     parser.add_argument("--threshold", type=float, default=0.9, help="validation success to reach and hold")
     parser.add_argument("--out", default="runs/compare_runs.md", help="markdown file to write (PNG beside it)")
+    parser.add_argument("--metric", default="success_rate", choices=("success_rate", "success_rate_sampled"),
+                        help="validation column to compare: Beta-mean actions (default) or sampled actions")
     parser.add_argument("--training-at", default=None, metavar="IT,IT,...",
                         help="also tabulate training success, curriculum level and return at these "
                              "iterations (from each run's progress.csv)")
@@ -50,8 +52,9 @@ def parse_recipe(text: str):
     return label.strip(), [r.strip() for r in runs.split(",") if r.strip()]
 
 
-def read_curve(run, allow_empty=False) -> list[dict]:
-    """Validation rows of a run, sorted by iteration: iteration, minutes, agent_steps, success.
+def read_curve(run, allow_empty=False, metric="success_rate") -> list[dict]:
+    """Validation rows of a run, sorted by iteration: iteration, minutes, agent_steps, success (the
+    column ``metric``; rows where it is empty are skipped).
 
     ``allow_empty``: a training folder without validation rows gives ``[]`` instead of an error."""
     path = pathlib.Path(run)
@@ -64,13 +67,15 @@ def read_curve(run, allow_empty=False) -> list[dict]:
     rows = []
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
+            if metric != "success_rate" and r.get(metric, "") == "":
+                continue                               # a run validated before the column existed
             try:
                 minutes = float(r["time_s"]) / 60 if r.get("time_s") not in (None, "") else float(r["training_min"])
                 rows.append({"iteration": int(float(r["iteration"])), "minutes": minutes,
-                             "agent_steps": int(float(r["agent_steps"])), "success": float(r["success_rate"])})
+                             "agent_steps": int(float(r["agent_steps"])), "success": float(r[metric])})
             except (KeyError, ValueError) as err:
                 raise ValueError(f"{path}: a row lacks iteration, time_s/training_min, agent_steps or "
-                                 f"success_rate ({err})") from None
+                                 f"{metric} ({err})") from None
     if not rows and not allow_empty:
         raise ValueError(f"{path}: no validation rows")
     return sorted(rows, key=lambda r: r["iteration"])
@@ -173,15 +178,16 @@ def run(args) -> int:
     recipes = {}
     for text in args.recipes:
         label, runs = parse_recipe(text)
-        recipes[label] = {r: read_curve(r, allow_empty=at is not None) for r in runs}
+        recipes[label] = {r: read_curve(r, allow_empty=at is not None, metric=args.metric) for r in runs}
     if not any(rows for runs in recipes.values() for rows in runs.values()):
         raise ValueError("no run has validation rows")
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     png = out.with_suffix(".png")
     plot(recipes, args.threshold, png)
-    L = [f"Validation success of each recipe's runs (plot: `{png.name}`); written by "
-         f"`multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
+    acting = "Beta-mean actions" if args.metric == "success_rate" else "sampled actions"
+    L = [f"Validation success ({acting}, column `{args.metric}`) of each recipe's runs (plot: `{png.name}`); "
+         f"written by `multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
     if at:
         L += ["Training statistics (success over the statistics window, curriculum level L, team return R) "
               "at iterations " + ", ".join(map(str, at)) + ":", "",

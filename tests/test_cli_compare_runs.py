@@ -76,3 +76,20 @@ def test_training_at_tabulates_progress_rows_and_lists_runs_without_validation(t
         assert "--training-at" in capsys.readouterr().err
     assert cli.main(["compare-runs", f"y={tmp_path / 'b'}", "--training-at", "25", "--out", str(out)]) == 2
     assert "no run has validation rows" in capsys.readouterr().err
+
+
+def test_metric_reads_the_sampled_column_and_skips_rows_without_it(tmp_path):
+    path = tmp_path / "v.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["iteration", "agent_steps", "time_s", "success_rate",
+                                          "success_rate_sampled"])
+        w.writeheader()
+        w.writerow({"iteration": 100, "agent_steps": 1, "time_s": 60, "success_rate": 0.1,
+                    "success_rate_sampled": ""})                         # before the column existed
+        w.writerow({"iteration": 200, "agent_steps": 2, "time_s": 120, "success_rate": 0.2,
+                    "success_rate_sampled": 0.9})
+    assert [r["success"] for r in read_curve(path)] == [0.1, 0.2]
+    assert [(r["iteration"], r["success"]) for r in read_curve(path, metric="success_rate_sampled")] == [(200, 0.9)]
+    out = tmp_path / "t.md"
+    assert cli.main(["compare-runs", f"x={path}", "--metric", "success_rate_sampled", "--out", str(out)]) == 0
+    assert "sampled actions, column `success_rate_sampled`" in out.read_text()
