@@ -42,6 +42,12 @@ HELP = "the packing report: the robots x boxes grid, the 4 x 4 test, side-push a
 SQUEEZE_MIN = 10          # decisions (1 s) of two robots touching one box at once
 
 
+def _trained_max_robots(policy):
+    """The largest robot count the policy was trained with (its env options), or None if unknown."""
+    n = policy.spec.get("extra", {}).get("env_options", {}).get("n_robots")
+    return int(max(n)) if isinstance(n, (list, tuple)) else (int(n) if n is not None else None)
+
+
 def parse_counts(text: str, option: str) -> list[int]:
     """'3' -> [3], '1-10' -> [1, ..., 10], within 1..10; ValueError naming the option otherwise."""
     try:
@@ -139,7 +145,7 @@ def run(args) -> int:
         "squeeze": {k: v for k, v in squeeze.items() if k != "path"},
         "saliency": {"pooled": sal["pooled"], "figure_seed": sal["seed"], "figure_checks": sal["checks"]},
         "timings_s": timings}, indent=1)
-    L = (_header(args, policy, robots, boxes) + _grid_section(args, grid) + packing_report.claims(grid)
+    L = (_header(args, policy, robots, boxes) + _grid_section(args, grid) + packing_report.claims(grid, _trained_max_robots(policy))
          + _test_section(args, test) + _gif_section(args, side, squeeze) + _saliency_section(args, sal)
          + _timing_section(timings, time.perf_counter() - t_start))
     write_text_atomic(out / "packing.md", "\n".join(L) + "\n")

@@ -77,8 +77,9 @@ def _pct(x):
     return f"{100 * x:.0f} %"
 
 
-def claims(grid: dict) -> list[str]:
-    """Markdown: the paper's qualitative claims about the grid, one by one, each with its numbers."""
+def claims(grid: dict, trained_max_robots: int | None = None) -> list[str]:
+    """Markdown: the paper's qualitative claims about the grid, one by one, each with its numbers;
+    with ``trained_max_robots``, claim 1 also inside and beyond the robot counts trained on."""
     robots = sorted({r for r, _ in grid})
     boxes = sorted({b for _, b in grid})
     L = ["", "## The paper's claims, checked one by one", "",
@@ -114,6 +115,8 @@ def claims(grid: dict) -> list[str]:
           f"2. **... and requires less time**: holds (significant) for {n_time} of {len(boxes)} box counts"
           + (f" ({', '.join(str(b) for b in boxes if verdict(time_t[b], -1) == 'holds')})" if n_time else "")
           + "; " + _others(boxes, time_t, -1, f"≥ {MIN_TIMES} successes") + "."]
+    if trained_max_robots is not None:
+        L.append("   - " + _inside_and_beyond(grid, robots, boxes, int(trained_max_robots)))
     L.append("3. **... especially for higher numbers of boxes**: " + _especially(boxes, gains, speedups, robots))
     L.append("4. **Completion time decreases with more robots even with one box**: " + _one_box(grid, robots, time_t))
     L.append("5. **This persists for every combination once robots outnumber boxes**: "
@@ -125,6 +128,32 @@ def claims(grid: dict) -> list[str]:
             f"{' → '.join(_pct(grid[(r, b)]['success_rate']) for r in robots)} for {robots[0]}..{robots[-1]} robots"
             for b in named) + ".")
     return L
+
+
+def sign_test(n_positive: int, n: int) -> float:
+    """Two-sided binomial sign test: p of at least this lopsided a split of n signs under p = 1/2."""
+    from scipy.stats import binomtest
+    return float(binomtest(n_positive, n, 0.5).pvalue) if n else float("nan")
+
+
+def _inside_and_beyond(grid, robots, boxes, trained):
+    """Claim 1 split at the largest robot count trained on: per box count Kendall's tau over
+    1..trained and over trained..max, and a sign test over the box counts of each side."""
+    parts = []
+    for name, rs in (("inside the training range", [r for r in robots if r <= trained]),
+                     ("beyond it", [r for r in robots if r >= trained])):
+        if len(rs) < 3:
+            parts.append(f"{name} ({len(rs)} robot counts): cannot be checked")
+            continue
+        ts = {b: trend(rs, [grid[(r, b)]["success_rate"] for r in rs]) for b in boxes}
+        varied = [b for b in boxes if ts[b]["tau"] is not None]
+        up = [b for b in varied if ts[b]["tau"] > 0]
+        down_sig = [b for b in varied if ts[b]["tau"] < 0 and ts[b]["p"] < P_LEVEL]
+        p = sign_test(len(up), len(varied))
+        parts.append(f"{name} ({rs[0]}–{rs[-1]} robots): success rises (τ > 0) for {len(up)} of the {len(varied)} "
+                     f"box counts whose success varies (sign test p = {p:.3f})"
+                     + (f", falls significantly for {_count_words(down_sig)}" if down_sig else ""))
+    return (f"**Split at {trained} robots, the most the policy was trained with**: " + "; ".join(parts) + ".")
 
 
 def _others(boxes, trends, sign, cells_with):

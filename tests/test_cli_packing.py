@@ -197,6 +197,21 @@ def test_claim_3_needs_a_significant_gain_for_many_boxes():
     assert packing_report.gain_variance(cell(20), cell(20)) > 0
 
 
+def test_claim_1_split_at_the_trained_robot_count():
+    """Success rises with robots up to the 3 trained with and falls beyond, for every box count."""
+    def cell(wins, n=20):
+        return packing_report.summarize_cell(
+            [{"success": k < wins, "completion_time_s": 10.0 if k < wins else None, "boxes_in_site": 1,
+              "n_boxes": 1} for k in range(n)])
+    grid = {(r, b): cell(20 - 4 * abs(r - 3) - b) for r in range(1, 7) for b in (1, 2, 3)}
+    text = "\n".join(packing_report.claims(grid, trained_max_robots=3))
+    assert ("inside the training range (1–3 robots): success rises (τ > 0) for 3 of the 3 box counts whose "
+            "success varies (sign test p = 0.250)") in text
+    assert "beyond it (3–6 robots): success rises (τ > 0) for 0 of the 3" in text
+    assert "Split at" not in "\n".join(packing_report.claims(grid))
+    assert packing_report.sign_test(7, 7) == pytest.approx(2 * 0.5 ** 7)
+
+
 def test_saliency_observations_on_a_constructed_episode():
     """Robot 1 pushes box 0 from t = 0.5 s; box 1 is in the site from t = 3 s (the last-box phase);
     robot 0, whose saliency points at robot 1 and box 0 throughout, joins it at t = 4 s."""
