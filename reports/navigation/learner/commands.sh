@@ -31,7 +31,7 @@ multientity compare-runs \
   "table's reward, terminal time-outs=reports/navigation/learner/paperterm_s1" \
   "table's reward + obs. normalisation + reward scaling=reports/navigation/learner/normscale_s1" \
   "all four (potential, terminal, normalisation, scaling)=reports/navigation/learner/gee_fixed_s0,reports/navigation/learner/gee_fixed_s1" \
-  "before this change: seed 0 (code of 01de6db)=reports/navigation/gee_validation.csv" \
+  "before this change: seed 0 (code of 01de6db)=reports/navigation/previous_gee/gee_validation.csv" \
   --out reports/navigation/learner/recipes.md
 
 # ---- second round: today's recipe to 5 M agent-steps, and the offset reward ----
@@ -93,3 +93,22 @@ python reports/diagnostics/deterministic_vs_sampled.py runs/l13/packpb_s0:300 ru
   runs/l11/paper_s2:1600 runs/l13/potential_s1:500 runs/l13/potential_s1:600 runs/l13/paperterm_s1:700 runs/l13/paperterm_s1:800
 python reports/diagnostics/deterministic_vs_sampled.py --all runs/l11/paper_s1 runs/l11/paper_s2
 # (both outputs in $L3/deterministic_vs_sampled.txt)
+
+# ---- fourth round (runs/l14, code of this round): CleanRL's linear learning-rate annealing instead of the
+# ---- KL-adaptive schedule; every snapshot validated with the Beta mean and with sampled actions ----
+R4="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 3e-4"
+$R4 --seed 1 --out runs/l14/lin_s1
+$R4 --seed 2 --out runs/l14/lin_s2
+$R4 --seed 0 --out runs/l14/lin_s0
+# the same with the loophole-free potential reward and terminal time-outs (stopped by hand at iteration 600):
+$R4 --seed 1 --reward-form potential --no-bootstrap-time-outs --out runs/l14/linpot_s1
+# centroid with the same schedule:
+multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 --out runs/l14/lincentroid_s0
+# (logs copied to reports/navigation/learner/round4/<name>/, each final policy.npz beside them)
+L4=reports/navigation/learner/round4
+for m in success_rate success_rate_sampled; do
+  multientity compare-runs "linear lr 3e-4 (round 4)=$L4/lin_s0,$L4/lin_s1,$L4/lin_s2" \
+    "adaptive lr (round 2, Beta mean only)=$L/paper_s1,$L/paper_s2" "linear lr, potential, terminal=$L4/linpot_s1" \
+    --metric $m --training-at 200,400,800,1200,1600,2000 --out $L4/recipes_$m.md
+done
+python reports/navigation/evaluate_seeds.py $L4/lin_s0 $L4/lin_s1 $L4/lin_s2 > $L4/evaluate_seeds.md
