@@ -16,10 +16,8 @@ It evaluates, on the same seeded episodes (episode k = ``reset(seed + k)``):
   trained on at most 4 of each);
 - one GIF each of the dead-end and blocked-waypoint maps;
 and reads the training logs shipped beside the checkpoints for the time to
-train and the GEE run's validation curve (``reports/navigation/gee_run_validation.csv``).
-Hand-written observations of the GIFs, if present in
-``reports/navigation_observations.md``, are included verbatim (the previous
-GEE policy's are in ``reports/navigation/previous_gee/``).
+train. Hand-written observations of the GIFs, if present in
+``reports/navigation_observations.md``, are included verbatim.
 """
 
 from __future__ import annotations
@@ -259,45 +257,21 @@ def _training_section(args):
 
 
 CURVE_SECTIONS = (
-    ("validation", "### Choosing a shipped checkpoint by validation (the concatenation policy)",
-     "The concatenation policy is still the previous recipe's: checkpoints copied from its long run "
-     "(`long_run_concat_*`) every 5 minutes, each evaluated on 50 cross-corridor episodes with seeds "
-     "5000 + k (`multientity eval <checkpoints> --terrain cross_corridor --episodes 50 --seed 5000 --csv "
-     "reports/navigation/concat_validation.csv`), the one with the highest validation success shipped "
-     "(ties: more goals reached); the test episodes above (seeds 1000 + k) play no part in the choice. "
-     "The GEE policy ships its run's final checkpoint, chosen before any evaluation (next section); the "
-     "previous GEE policy's selection is in `reports/navigation/previous_gee/`."),
+    ("validation", "### Choosing the shipped checkpoints: validation episodes",
+     "Checkpoints copied from the long runs (`long_run_<encoder>_*`) every 5 minutes, each evaluated on "
+     "50 cross-corridor episodes with seeds 5000 + k (`multientity eval <checkpoints> --terrain "
+     "cross_corridor --episodes 50 --seed 5000 --csv reports/navigation/<encoder>_validation.csv`). "
+     "Each encoder ships the checkpoint with the highest validation success (ties: more goals "
+     "reached); the test episodes above (seeds 1000 + k) play no part in the choice. Training is "
+     "deterministic, so the checkpoint at iteration k is what `multientity train ... --iterations k` "
+     "gives."),
     ("test_curve", "### The same checkpoints on the test episodes",
      "For the record, not for choosing: the checkpoints above on the first 50 test episodes "
      "(seeds 1000 + k; `--seed 1000 --csv reports/navigation/<encoder>_test_curve.csv`)."))
 
 
-def _run_validation_section(args):
-    """The shipped GEE run's own validation.csv (trainer columns, both ways), copied as gee_run_validation.csv."""
-    path = pathlib.Path(args.logs) / "gee_run_validation.csv"
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    shipped = load_policy(args.gee).spec.get("iteration")
-    L = ["", "### The GEE run's validation: every snapshot, both ways, final checkpoint shipped", "",
-         "Every 100 iterations the trainer scored a snapshot on 50 cross-corridor episodes (seeds 5000 + k) "
-         "with the Beta mean and again with sampled actions (`multientity train ... --validate-every 100`; "
-         "`reports/navigation/gee_run_validation.csv`). Nothing was chosen from this curve: the run's final "
-         f"checkpoint (iteration {shipped}) is the shipped one.", "",
-         "| iteration | training time (min) | agent-steps (M) | success, Beta mean | success, sampled | "
-         "completion time (s), Beta mean |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        ct = r.get("completion_time_mean_s", "")
-        L.append(f"| {r['iteration']} | {float(r['time_s']) / 60:.1f} | {int(float(r['agent_steps'])) / 1e6:.2f} | "
-                 f"{100 * float(r['success_rate']):.0f} % | "
-                 + (f"{100 * float(r['success_rate_sampled']):.0f} %" if r.get("success_rate_sampled") else "—")
-                 + f" | {'—' if ct in ('', 'nan') else '%.1f' % float(ct)} |")
-    return L
-
-
 def _curve_sections(args):
-    L = _run_validation_section(args)
+    L = []
     for suffix, title, text in CURVE_SECTIONS:
         curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_{suffix}.csv") for name in ("gee", "concat")}
         if not any(curve_rows.values()):

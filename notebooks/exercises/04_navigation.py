@@ -75,14 +75,13 @@ def check(name, ok, detail=""):
 #
 # ```
 # multientity train navigation --encoder gee    --terrain curriculum --shaping-metric geodesic \
-#     --shaping-target matching --iterations 2000 --schedule linear --learning-rate 3e-4 --seed 1
+#     --shaping-target matching --iterations 400 --seed 0
 # multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic \
 #     --shaping-target matching --iterations 1300 --seed 0
 # ```
 #
-# (GEE: the run's final checkpoint; concatenation: the checkpoint of a longer
-# run with the best success on validation episodes; `reports/navigation.md`
-# says how each was chosen).
+# (each the checkpoint of a longer run with the best success on validation
+# episodes; `reports/navigation.md` says how it was chosen).
 #
 # Here: open terrain, a budget of seconds (minutes outside CI).
 

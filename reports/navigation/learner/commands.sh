@@ -31,7 +31,7 @@ multientity compare-runs \
   "table's reward, terminal time-outs=reports/navigation/learner/paperterm_s1" \
   "table's reward + obs. normalisation + reward scaling=reports/navigation/learner/normscale_s1" \
   "all four (potential, terminal, normalisation, scaling)=reports/navigation/learner/gee_fixed_s0,reports/navigation/learner/gee_fixed_s1" \
-  "before this change: seed 0 (code of 01de6db)=reports/navigation/previous_gee/gee_validation.csv" \
+  "before this change: seed 0 (code of 01de6db)=reports/navigation/gee_validation.csv" \
   --out reports/navigation/learner/recipes.md
 
 # ---- second round: today's recipe to 5 M agent-steps, and the offset reward ----
