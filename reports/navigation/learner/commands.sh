@@ -99,16 +99,17 @@ python reports/diagnostics/deterministic_vs_sampled.py --all runs/l11/paper_s1 r
 R4="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 3e-4"
 $R4 --seed 1 --out runs/l14/lin_s1
 $R4 --seed 2 --out runs/l14/lin_s2
-$R4 --seed 0 --out runs/l14/lin_s0
+$R4 --seed 0 --out runs/l14/lin_s0     # started late, stopped at iteration ~220 (resumable with --resume)
 # the same with the loophole-free potential reward and terminal time-outs (stopped by hand at iteration 600):
 $R4 --seed 1 --reward-form potential --no-bootstrap-time-outs --out runs/l14/linpot_s1
 # centroid with the same schedule:
-multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 --out runs/l14/lincentroid_s0
+multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 --out runs/l14/lincentroid_s0   # stopped at 736
 # (logs copied to reports/navigation/learner/round4/<name>/, each final policy.npz beside them)
 L4=reports/navigation/learner/round4
 for m in success_rate success_rate_sampled; do
-  multientity compare-runs "linear lr 3e-4 (round 4)=$L4/lin_s0,$L4/lin_s1,$L4/lin_s2" \
+  multientity compare-runs "linear lr 3e-4 (round 4)=$L4/lin_s1,$L4/lin_s2" \
     "adaptive lr (round 2, Beta mean only)=$L/paper_s1,$L/paper_s2" "linear lr, potential, terminal=$L4/linpot_s1" \
     --metric $m --training-at 200,400,800,1200,1600,2000 --out $L4/recipes_$m.md
 done
-python reports/navigation/evaluate_seeds.py $L4/lin_s0 $L4/lin_s1 $L4/lin_s2 > $L4/evaluate_seeds.md
+# the demo's setting for seed 1's final policy (100 episodes):
+multientity demo --checkpoint $L4/lin_s1/policy.npz --episodes 100 --no-gif --out runs/l14/demo100
