@@ -82,9 +82,7 @@ def write_csv_atomic(path, rows, fieldnames=None):
     Missing keys are left empty. fieldnames None: :data:`CSV_FIELDS`, then any other key
     of the rows (e.g. a venv's ``after_update`` columns) in order of appearance."""
     if fieldnames is None:
-        fieldnames = list(CSV_FIELDS)
-        for row in rows:
-            fieldnames += [k for k in row if k not in fieldnames]
+        fieldnames = list(dict.fromkeys([*CSV_FIELDS, *(k for row in rows for k in row)]))
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fieldnames)
         w.writeheader()

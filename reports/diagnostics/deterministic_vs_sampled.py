@@ -22,23 +22,13 @@ sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
 from multientity.cmd_compare_runs import read_curve  # noqa: E402
-from multientity.evaluation import run_episodes_batched, summarize  # noqa: E402
+from multientity.evaluation import SampledActions, run_episodes_batched, summarize  # noqa: E402
 from rl import evaluate, load_policy  # noqa: E402
-
-
-class Sampled:
-    """The policy acting with sampled actions whatever the caller asks (seeded stream)."""
-
-    def __init__(self, policy, seed):
-        self.policy, self.rng = policy, np.random.default_rng(seed)
-
-    def act(self, obs, deterministic=True):
-        return self.policy.act(obs, deterministic=False, rng=self.rng)
 
 
 def score(policy, episodes, seed, sampled):
     opts = dict(policy.spec["extra"]["env_options"])
-    agent = Sampled(policy, seed) if sampled else policy
+    agent = SampledActions(policy, seed) if sampled else policy
     if policy.spec["extra"]["task"] == "navigation":
         kw = {k: v for k, v in opts.items() if k not in ("n_robots", "n_goals", "terrain")}
         kw.update(n_robots=4, n_goals=3, terrain="cross_corridor", shaping=False)
