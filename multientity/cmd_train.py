@@ -103,6 +103,10 @@ def add_arguments(parser):
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
                              "unreached goals: as potential differences, minus their maximum, or with success "
                              "paying the discounted rest of their maximum; sim/navigation_reward.py)")
+    parser.add_argument("--curriculum-replay", action="store_true", default=None,
+                        help="navigation terrain curriculum: a success at the top level sends the env to a "
+                             "uniformly drawn level, so the open terrains stay in the mix (without it a policy "
+                             "that masters the top level trains on it alone)")
     parser.add_argument("--entity-order", choices=ENTITY_ORDERS, default=None,
                         help="navigation: entities in index order (the default) or nearest first per robot "
                              "(only the concatenation encoder can tell the difference)")
@@ -154,6 +158,8 @@ def env_options_from_args(args) -> dict:
             opts["reward_form"] = args.reward_form
         if getattr(args, "entity_order", None):
             opts["entity_order"] = args.entity_order
+        if getattr(args, "curriculum_replay", None):
+            opts["curriculum_replay"] = True
         scales = {}
         for item in getattr(args, "reward_scale", None) or ():
             name, sep, value = item.partition("=")
@@ -216,21 +222,26 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     """Policy -> {success_rate, goals_reached_fraction, completion_time_mean_s} on the paper's
     test layout (4 robots in one corner room, goals in the other three), episodes
     ``seed + k``, batched; the training options fix the observation layout. Scored with
-    Beta-mean actions and again with sampled ones (columns ``..._sampled``, stream seeded ``seed``)."""
+    Beta-mean actions and again with sampled ones (columns ``..._sampled``, stream seeded ``seed``),
+    and with Beta-mean actions in the demo's setting (3 robots, 5 goals, open terrain; columns
+    ``demo_...``): the cross-corridor layout alone cannot see a policy forget the open terrains."""
 
     if episodes < 1:
         raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
-    kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_goals", "terrain")}
-    kw.update(n_robots=4, n_goals=3, terrain="cross_corridor", shaping=False)
+    kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_goals", "terrain", "curriculum_replay")}
+    cross = dict(kw, n_robots=4, n_goals=3, terrain="cross_corridor", shaping=False)
+    demo = dict(kw, n_robots=3, n_goals=5, terrain="open", shaping=False)
 
     def validate(policy):
         row = {}
-        for suffix, agent in (("", policy), ("_sampled", SampledActions(policy, seed))):
-            s = summarize(run_episodes_batched(kw, agent, episodes, seed))
-            ct = s["completion_time_mean_s"]
-            row.update({f"success_rate{suffix}": s["success_rate"],
-                        f"goals_reached_fraction{suffix}": s["goals_reached_fraction"],
-                        f"completion_time_mean_s{suffix}": float("nan") if ct is None else ct})
+        for prefix, setting, agents in (("", cross, (("", policy), ("_sampled", SampledActions(policy, seed)))),
+                                        ("demo_", demo, (("", policy),))):
+            for suffix, agent in agents:
+                s = summarize(run_episodes_batched(setting, agent, episodes, seed))
+                ct = s["completion_time_mean_s"]
+                row.update({f"{prefix}success_rate{suffix}": s["success_rate"],
+                            f"{prefix}goals_reached_fraction{suffix}": s["goals_reached_fraction"],
+                            f"{prefix}completion_time_mean_s{suffix}": float("nan") if ct is None else ct})
         return row
     return validate
 
@@ -239,7 +250,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # different value is an error (everything else -- iterations, minutes, checkpointing,
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
-                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order", "dtype",
+                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
+                "curriculum_replay", "dtype",
                 "seed", "opponents", "opponent", "unaware", "ball_shaping", "pool_size", "win_threshold",
                 "snapshot_min_iterations", "match_window") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")

@@ -124,6 +124,8 @@ class NavigationEnv:
     ``history_steps``/``history_stride`` for neighbour history, ``comm_radius``
     (m, None = all), ``time_limit_s``, ``shaping`` bool, ``reward_scales`` dict,
     ``record`` (keep snapshots for :meth:`render`), ``curriculum_level`` start,
+    ``curriculum_replay`` (a success at the top level sends the env to a level drawn
+    uniformly from all levels, so the easy terrains stay in the training mix),
     ``shaping_metric`` ``"euclidean"`` or ``"geodesic"`` (progress shaping distance),
     ``shaping_target`` ``"goals"``, ``"nearest"`` or ``"matching"`` (what it measures
     progress towards; module docstring), ``entity_order`` ``"index"`` (entities in
@@ -139,7 +141,7 @@ class NavigationEnv:
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
                  curriculum_level=0, shaping_metric="euclidean", shaping_target="goals",
-                 reward_form="paper", reward_gamma=0.99, entity_order="index"):
+                 reward_form="paper", reward_gamma=0.99, entity_order="index", curriculum_replay=False):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -179,6 +181,7 @@ class NavigationEnv:
         self._field = None                       # GeodesicField of the episode (geodesic shaping only)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.record, self.level = bool(record), int(curriculum_level)
+        self.curriculum_replay = bool(curriculum_replay)
         self.dt = 0.02 * self.decimation
         self.max_steps = int(round(self.time_limit_s / self.dt))
         self.max_agents, self.max_goals = self.robot_range[1], self.goal_range[1]
@@ -279,8 +282,13 @@ class NavigationEnv:
             self._snaps.append(self.world.snapshot())
             self._reached_seq.append(self.reached.copy())
         if self.done and self.terrain == "curriculum":            # the terrain curriculum
-            if success:
-                self.level = min(self.level + 1, len(CURRICULUM) - 1)
+            top = len(CURRICULUM) - 1
+            if success and self.curriculum_replay and self.level == top:
+                # Without this an env that masters the top level trains on it alone and the policy
+                # forgets the open terrains (legged_gym sends such robots to a random level too).
+                self.level = int(self._rng.integers(top + 1))
+            elif success:
+                self.level = min(self.level + 1, top)
             elif not self.reached.any():
                 self.level = max(self.level - 1, 0)
         return truncated

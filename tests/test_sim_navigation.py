@@ -428,6 +428,31 @@ def test_terrain_curriculum_moves_up_on_success_and_down_on_no_goal():
     assert env.level == 3
 
 
+def test_curriculum_replay_sends_a_top_level_success_to_a_drawn_level():
+    from sim.terrains import CURRICULUM
+    top = len(CURRICULUM) - 1
+    levels = []
+    for replay in (False, True):
+        env = nav(terrain="curriculum", n_robots=1, n_goals=1, seed=0, curriculum_level=top,
+                  curriculum_replay=replay)
+        drawn = []
+        for _ in range(40):
+            env.level = top
+            env.reset()
+            env.reset_to([[0.0, 0.0]], [0.0], [[0.5, 0.0]])      # goal under the robot -> success
+            env.step(np.zeros((1, 2)))
+            drawn.append(env.level)
+        levels.append(drawn)
+    assert levels[0] == [top] * 40                                # without replay the top level is absorbing
+    assert set(levels[1]) <= set(range(top + 1)) and len(set(levels[1])) >= 6 and min(levels[1]) <= 1
+    # below the top level replay changes nothing: a success still climbs one level
+    env = nav(terrain="curriculum", n_robots=1, n_goals=1, seed=0, curriculum_level=3, curriculum_replay=True)
+    env.reset()
+    env.reset_to([[0.0, 0.0]], [0.0], [[0.5, 0.0]])
+    env.step(np.zeros((1, 2)))
+    assert env.level == 4
+
+
 # ---- vectorised batch -------------------------------------------------------------------------------
 def test_vec_env_protocol_slots_autoreset_final_obs_and_seeding():
     venv = sim.make_vec("navigation", n_envs=3, seed=4, n_robots=(1, 3), n_goals=(1, 4), time_limit_s=0.5)
