@@ -97,14 +97,16 @@ class Linear(Module):
     # input_grad=False skips dL/dx where nobody needs it (a first layer fed by data);
     # input_cols (a slice) computes only those columns of dL/dx, dy W[:, cols]
     # (the actor-critic's heads need dL/dfeatures only for the encoder features).
-    # ((x^T dy)^T and 1^T dy are ~5 % faster here but round differently, which
-    # would break bit-reproduction of the shipped training runs.)
+    # dL/db is computed as 1^T dy (a BLAS gemv): NumPy's dy.sum(axis=0) walks the rows
+    # one by one and took ~5x as long on (1600, 16)-(4000, 64) float32 arrays here. It
+    # rounds differently from the row-by-row sum, so training runs from before this
+    # change replay to within float rounding, not bit for bit; the forward pass is unchanged.
     def backward(self, dout: np.ndarray, param_grads: bool = True, input_grad: bool = True,
                  input_cols: slice | None = None):
         x = self.cache
         if param_grads:
             self.grads["weight"] += dout.T @ x
-            self.grads["bias"] += dout.sum(axis=0)
+            self.grads["bias"] += np.ones(dout.shape[0], dtype=dout.dtype) @ dout
         if not input_grad:
             return None
         w = self.params["weight"] if input_cols is None else self.params["weight"][:, input_cols]

@@ -30,7 +30,9 @@ def free_grid(world, cell=CELL, inflate=INFLATE):
     """Free cells ``(nx, ny)`` bool of ``world`` (finalized), see the module docstring."""
     f = int(round(cell / 0.05))
     nx, ny = world.raster.shape[0] // f, world.raster.shape[1] // f
-    occ = world.raster[:nx * f, :ny * f].reshape(nx, f, ny, f).any(axis=(1, 3))
+    # any() over the f x f raster cells of each grid cell, one axis at a time: the same booleans
+    # as .reshape(nx, f, ny, f).any(axis=(1, 3)), which NumPy reduces ~6x slower (two strided axes)
+    occ = world.raster[:nx * f, :ny * f].reshape(nx, f, ny * f).any(axis=1).reshape(nx, ny, f).any(axis=2)
     r = int(np.ceil(inflate / cell))
     if r == 0:                  # binary_dilation(iterations=0) would dilate until nothing changes
         return ~occ
