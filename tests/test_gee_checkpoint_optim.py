@@ -180,4 +180,3 @@ def test_atomic_path_keeps_the_old_file_on_failure_and_leaves_no_temporary_file(
             open(p, "w").close()
     write_json_atomic(tmp_path / "x.json", {"a": [1, 2]})
     assert json.loads((tmp_path / "x.json").read_text()) == {"a": [1, 2]}
-
