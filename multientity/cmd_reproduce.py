@@ -31,7 +31,7 @@ import numpy as np
 
 from gee.checkpoint import write_json_atomic, write_text_atomic
 from multientity.cli import report_folder
-from multientity.evaluation import make_agent, run_episodes, summarize
+from multientity.evaluation import make_agent, run_episodes, run_episodes_batched, summarize, wilson_interval
 from rl import load_policy
 
 HELP = "regenerate a report (navigation, packing, soccer) from the shipped checkpoints, beside the paper's numbers"
@@ -61,6 +61,9 @@ def _navigation_arguments(parser):
     parser.add_argument("--concat", default=str(ROOT / "checkpoints" / "navigation_concat.npz"))
     parser.add_argument("--logs", default=str(ROOT / "reports" / "navigation"),
                         help="folder with <encoder>_progress.csv training logs")
+    parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs"),
+                        help="folder of training runs <encoder>_s<seed>/, each with its final policy.npz, for the "
+                             "seed spread ('' skips it)")
     parser.add_argument("--out", default=None,
                         help="report folder (default runs/reproduce_navigation; the shipped reports: --update-reports)")
     parser.add_argument("--update-reports", action="store_true",
@@ -173,9 +176,12 @@ def run(args) -> int:
             res = run_episodes(env, ag, 1, args.seed, gif_path=path)
             gifs[(terrain, name)] = (path, res[0])
 
+    spread = _seed_spread(args)
     write_json_atomic(media / "results.json",
-                      {k: {kk: vv for kk, vv in v.items() if kk != "episodes"} for k, v in results.items()}, indent=1)
-    L = (_cross_corridor_section(args, cc, results) + _zero_shot_section(args, zs, results)
+                      dict({k: {kk: vv for kk, vv in v.items() if kk != "episodes"} for k, v in results.items()},
+                           seed_spread=spread), indent=1)
+    L = (_cross_corridor_section(args, cc, results) + _seed_spread_section(args, spread)
+         + _zero_shot_section(args, zs, results)
          + _gif_section(gifs, out) + _training_section(args) + _curve_sections(args) + _ablation_section(args)
          + ["", f"_Report generated in {time.perf_counter() - t_start:.0f} s._", ""])
     write_text_atomic(out / "navigation.md", "\n".join(L))
@@ -213,6 +219,71 @@ def _cross_corridor_section(args, cc, results):
                 "The cross-corridor map is this project's 2D reading of the paper's test map (four 14 m corner "
                 "rooms around a cross-shaped corridor, one 2.5 m door per inner wall; `sim/terrains.py`), so the "
                 "paper's numbers are context, not a like-for-like target."]
+
+
+# The seed spread: each run's final checkpoint in the cross-corridor test and in the demo's setting
+# (3 robots, 5 goals, open terrain; seeds 0 + k as `multientity demo --episodes 100`).
+SPREAD_SETTINGS = (("cross-corridor test", "cross_corridor", 4, 3, None), ("demo setting", "open", 3, 5, 0))
+
+
+def _seed_runs(args):
+    """{encoder: [(run folder, policy.npz)]} under --seed-runs (<encoder>_s<seed>/policy.npz), sorted."""
+    root = pathlib.Path(args.seed_runs) if args.seed_runs else None
+    if root is None or not root.is_dir():
+        return {}
+    runs = {}
+    for name in ("gee", "concat"):
+        found = sorted(p for p in root.glob(f"{name}_s*/policy.npz"))
+        if found:
+            runs[name] = [(p.parent.name, p) for p in found]
+    return runs
+
+
+def _seed_spread(args):
+    """{encoder: {run: {setting: summary}}}: every seed run's final policy, Beta-mean actions, batched."""
+    out = {}
+    for name, runs in _seed_runs(args).items():
+        for run_name, path in runs:
+            policy = load_policy(path)
+            opts = {k: v for k, v in policy.spec.get("extra", {}).get("env_options", {}).items()
+                    if k not in ("n_robots", "n_goals", "terrain", "curriculum_replay")}
+            for label, terrain, R, G, seed in SPREAD_SETTINGS:
+                n = args.episodes if seed is None else args.zero_shot_episodes
+                seed = args.seed if seed is None else seed
+                print(f"seed spread: {run_name}, {label} ({n} episodes)", flush=True)
+                res = run_episodes_batched(dict(opts, n_robots=R, n_goals=G, terrain=terrain, shaping=False,
+                                                record=False), policy, n, seed)
+                s = summarize(res)
+                out.setdefault(name, {}).setdefault(run_name, {})[label] = {
+                    "episodes": n, "seed": seed, "iteration": policy.spec.get("iteration"), **s}
+    return out
+
+
+def _seed_spread_section(args, spread):
+    if not spread:
+        return []
+    L = ["", "## Seed spread: every run's final checkpoint", "",
+         f"Each training run of the shipped recipe (`{args.seed_runs}`, folder per seed, its final `policy.npz`: "
+         "no snapshot chosen), Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
+         f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "
+         f"{args.zero_shot_episodes}`. Episodes of one setting are stepped together "
+         "(`run_episodes_batched`), so a figure can differ by an episode from a one-at-a-time evaluation "
+         "(BLAS rounding of batched rows).", "",
+         "| encoder | run | iteration | " + " | ".join(f"{label} success (95 % CI) | completion (s)"
+                                                        for label, *_ in SPREAD_SETTINGS) + " |",
+         "|---|---|---|" + "---|---|" * len(SPREAD_SETTINGS)]
+    for name, runs in spread.items():
+        for run_name, by_setting in runs.items():
+            it = next(iter(by_setting.values()))["iteration"]
+            L.append(f"| {name} | {run_name} | {it} | " + " | ".join(
+                f"{_pct(by_setting[label])} | {_ct(by_setting[label])}" for label, *_ in SPREAD_SETTINGS) + " |")
+    L += ["", "| encoder | setting | runs | success min / median / max |", "|---|---|---|---|"]
+    for name, runs in spread.items():
+        for label, *_ in SPREAD_SETTINGS:
+            xs = [by[label]["success_rate"] for by in runs.values()]
+            L.append(f"| {name} | {label} | {len(xs)} | {100 * min(xs):.1f} / {100 * float(np.median(xs)):.1f} / "
+                     f"{100 * max(xs):.1f} % |")
+    return L
 
 
 def _zero_shot_section(args, zs, results):
@@ -270,10 +341,57 @@ CURVE_SECTIONS = (
      "(seeds 1000 + k; `--seed 1000 --csv reports/navigation/<encoder>_test_curve.csv`)."))
 
 
+TRAINING_VALIDATION = (
+    "### Validation during training",
+    "Every `--validate-every` iterations the run saved a snapshot and scored it on 50 cross-corridor episodes "
+    "(seeds 5000 + k) with Beta-mean actions and with sampled ones, and (newer runs) in the demo's setting "
+    "(`validation.csv` of `multientity train navigation --validate-every N`). The shipped checkpoint is the "
+    "run's final one: the validation plays no part in choosing it.")
+
+
+def _training_validation(path: pathlib.Path):
+    """Rows of a trainer's validation.csv (columns iteration, agent_steps, time_s, success_rate, ...) or None."""
+    rows = _eval_rows(path)
+    return rows if rows and "time_s" in rows[0] else None
+
+
+def _training_validation_section(args, name, rows):
+    settings = {}
+    run_json = pathlib.Path(args.logs) / f"{name}_run.json"
+    if run_json.is_file():
+        settings = json.loads(run_json.read_text()).get("settings", {})
+    n = int(settings.get("validate_episodes") or 50)
+    has = {k: k in rows[0] for k in ("success_rate_sampled", "demo_success_rate")}
+
+    def cell(r, key):
+        if not has.get(key, True) or r.get(key) in ("", None):
+            return "—"
+        p = float(r[key])
+        lo, hi = wilson_interval(round(p * n), n)
+        return f"{100 * p:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
+    L = ["", f"{TRAINING_VALIDATION[0]} ({name})", "", TRAINING_VALIDATION[1], "",
+         "| iteration | training time (min) | agent-steps | cross-corridor, Beta mean | cross-corridor, sampled | "
+         "demo setting, Beta mean |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append(f"| {r['iteration']} | {float(r['time_s']) / 60:.1f} | {int(float(r['agent_steps'])):,} | "
+                 f"{cell(r, 'success_rate')} | {cell(r, 'success_rate_sampled')} | {cell(r, 'demo_success_rate')} |")
+    shipped = load_policy(getattr(args, name)).spec.get("iteration")
+    progress = _eval_rows(pathlib.Path(args.logs) / f"{name}_progress.csv")
+    last = int(float(progress[-1]["iteration"])) if progress else None
+    L += ["", f"Check: {name} ships iteration {shipped}; its training log ends at iteration {last}"
+          + ("" if last is None or int(shipped) == last else " (differs!)") + "."]
+    return L
+
+
 def _curve_sections(args):
     L = []
+    for name in ("gee", "concat"):
+        rows = _training_validation(pathlib.Path(args.logs) / f"{name}_validation.csv")
+        if rows:
+            L += _training_validation_section(args, name, rows)
     for suffix, title, text in CURVE_SECTIONS:
         curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_{suffix}.csv") for name in ("gee", "concat")}
+        curve_rows = {k: (None if v and "time_s" in v[0] else v) for k, v in curve_rows.items()}
         if not any(curve_rows.values()):
             continue
         L += ["", title, "", text, "",

@@ -295,3 +295,41 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", nav, "--out", str(tmp_path / "y")]) == 2
     assert "not a soccer one" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_checkpoint(tmp_path, capsys):
+    """The navigation report's seed spread scores every <encoder>_s<seed>/policy.npz under --seed-runs
+    (both settings, min / median / max), and a trainer's validation.csv is shown as the shipped run's
+    curve with the check that the shipped checkpoint is the run's final iteration."""
+    import argparse
+    import shutil
+    from multientity import cmd_reproduce
+    run = tmp_path / "run"
+    assert cli.main(["train", "navigation", "--iterations", "2", "--envs", "2", "--steps-per-env", "8",
+                     "--num-mini-batches", "2", "--num-learning-epochs", "1", "--robots", "1-2", "--goals", "1",
+                     "--terrain", "curriculum", "--curriculum-replay", "--validate-every", "1",
+                     "--validate-episodes", "2", "--out", str(run)]) == 0
+    header = (run / "validation.csv").read_text().splitlines()[0].split(",")
+    assert {"success_rate", "success_rate_sampled", "demo_success_rate", "demo_goals_reached_fraction"} <= set(header)
+    logs, seeds = tmp_path / "logs", tmp_path / "seed_runs"
+    logs.mkdir()
+    for name in ("progress.csv", "validation.csv", "run.json"):
+        shutil.copy(run / name, logs / f"gee_{name}")
+    for s in (0, 1):
+        (seeds / f"gee_s{s}").mkdir(parents=True)
+        shutil.copy(run / "policy.npz", seeds / f"gee_s{s}" / "policy.npz")
+    args = argparse.Namespace(seed_runs=str(seeds), episodes=2, zero_shot_episodes=2, seed=1000, logs=str(logs),
+                              gee=str(run / "policy.npz"), concat=str(run / "policy.npz"))
+    spread = cmd_reproduce._seed_spread(args)
+    assert sorted(spread["gee"]) == ["gee_s0", "gee_s1"] and "concat" not in spread
+    for by in spread["gee"].values():
+        assert by["cross-corridor test"]["episodes"] == 2 and by["demo setting"]["seed"] == 0
+    # the same policy twice: the same numbers (seeded, batched)
+    assert spread["gee"]["gee_s0"]["demo setting"]["success_rate"] == spread["gee"]["gee_s1"]["demo setting"]["success_rate"]
+    text = "\n".join(cmd_reproduce._seed_spread_section(args, spread))
+    assert "| gee | gee_s0 | 2 |" in text and "| gee | demo setting | 2 |" in text
+    text = "\n".join(cmd_reproduce._curve_sections(args))
+    assert "### Validation during training (gee)" in text
+    assert "Check: gee ships iteration 2; its training log ends at iteration 2." in text
+    assert cmd_reproduce._seed_spread(argparse.Namespace(seed_runs="")) == {}
+    capsys.readouterr()
