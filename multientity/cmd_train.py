@@ -77,6 +77,9 @@ def add_arguments(parser):
     parser.add_argument("--ball-shaping", type=float, default=0.0, metavar="PER_M",
                         help="soccer: scale of the potential-based robot-to-ball shaping (sim/soccer.py; "
                              "0: the paper's terms only, the default)")
+    parser.add_argument("--ball-shaping-point", choices=("ball", "behind"), default=None,
+                        help="soccer, with --ball-shaping: the shaping measures the nearest robot's distance to "
+                             "the ball (the default) or to the point behind it as seen from the attacked goal")
     parser.add_argument("--unaware", action="store_true",
                         help="soccer: the neighbour-unaware ablation (no teammates or opponents observed)")
     parser.add_argument("--pool-size", type=int, default=SelfPlayConfig.pool_size,
@@ -146,6 +149,8 @@ def env_options_from_args(args) -> dict:
         if args.ball_shaping:
             opts.update(ball_shaping=args.ball_shaping,
                         reward_gamma=args.gamma if args.gamma is not None else PPOConfig.gamma)
+            if getattr(args, "ball_shaping_point", None):
+                opts["ball_shaping_point"] = args.ball_shaping_point
         if args.unaware:
             opts.update(observe_teammates=False, observe_opponents=False)
     if args.task == "navigation":
@@ -251,8 +256,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
-                "curriculum_replay", "dtype",
-                "seed", "opponents", "opponent", "unaware", "ball_shaping", "pool_size", "win_threshold",
+                "curriculum_replay", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
+                "ball_shaping_point", "pool_size", "win_threshold",
                 "snapshot_min_iterations", "match_window") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")

@@ -77,7 +77,12 @@ default): the term ``ball_approach = ball_shaping * (gamma Phi' - Phi)`` with
 potential-based (Ng, Harada & Russell 1999) it changes no policy's ranking;
 it only tells robots that have never touched the ball where it is, which the
 paper's terms do not (the first self-play run with them alone scored no goal
-in 250 matches, ``docs/soccer.md``).
+in 250 matches, ``docs/soccer.md``). ``ball_shaping_point="behind"`` measures
+the distance to the point :data:`BEHIND_BALL` m behind the ball instead (on
+the line from the attacked goal through the ball): where a robot must stand
+to push the ball towards that goal. With ``"ball"`` (the default) a robot
+that reaches the ball from the goal's side has nothing telling it to go
+round, and pushing the ball backwards costs ``ball_velocity`` reward.
 """
 
 from __future__ import annotations
@@ -98,6 +103,8 @@ GOAL_X, GOAL_RADIUS = 8.0, 1.0           # m, goal centres at (+-GOAL_X, 0): the
 LINE_X, LINE_SPACING = 6.0, 2.0          # m, the starting rows at x = +-LINE_X, robots 2 m apart
 SIDES = {"left": -1.0, "right": 1.0}     # defend_side -> sign of the defended goal's x
 OUTCOMES = {1: "win", -1: "loss", 0: "draw"}
+BEHIND_BALL = 0.6                        # m, ball_shaping_point="behind": robot half length 0.4 + ball radius + margin
+SHAPING_POINTS = ("ball", "behind")
 MAX_TEAM = 5                             # robots per team: five 2 m apart fill the 12 m row
 
 
@@ -132,7 +139,8 @@ class SoccerEnv:
     ``time_limit_s`` (45), ``defend_side`` (``"random"``, ``"left"``,
     ``"right"``), ``ball_speed`` (min, max) m/s at kick-off,
     ``history_steps`` / ``history_stride``, ``reward_scales`` dict,
-    ``ball_shaping`` (per metre, 0: off) with ``reward_gamma`` (module docstring), ``record``
+    ``ball_shaping`` (per metre, 0: off) with ``reward_gamma`` and ``ball_shaping_point``
+    (``"ball"`` or ``"behind"``; module docstring), ``record``
     (keep snapshots for :meth:`render`).
     """
 
@@ -143,7 +151,7 @@ class SoccerEnv:
                  observe_teammates=True, observe_opponents=True, opponent_observe_teammates=None,
                  opponent_observe_opponents=None, time_limit_s=45.0, defend_side="random", ball_speed=(0.5, 2.0),
                  history_steps=3, history_stride=5, reward_scales=None, ball_shaping=0.0, reward_gamma=0.99,
-                 record=True):
+                 record=True, ball_shaping_point="ball"):
         self.robot_range = _count_range("n_robots", n_robots, 1, MAX_TEAM)
         self.opponent_range = _count_range("n_opponents", n_opponents, 0, MAX_TEAM)
         if not (isinstance(bot_strength, (int, float, np.integer, np.floating)) and 0 <= bot_strength <= 1):
@@ -165,7 +173,10 @@ class SoccerEnv:
             raise ValueError(f"ball_shaping must be a finite number >= 0 (per metre), got {ball_shaping!r}")
         if not (isinstance(reward_gamma, (int, float, np.integer, np.floating)) and 0 < reward_gamma <= 1):
             raise ValueError(f"reward_gamma must be in (0, 1], got {reward_gamma!r}")
+        if ball_shaping_point not in SHAPING_POINTS:
+            raise ValueError(f"ball_shaping_point must be one of {SHAPING_POINTS}, got {ball_shaping_point!r}")
         self.ball_shaping, self.reward_gamma = float(ball_shaping), float(reward_gamma)
+        self.ball_shaping_point = ball_shaping_point
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
         if unknown:
             raise ValueError(f"reward_scales: unknown terms {sorted(unknown)}; known: {list(DEFAULT_SCALES)}")
@@ -412,15 +423,25 @@ def scored(p0, p1, goal, radius=GOAL_RADIUS):
     return np.hypot(q[:, 0], q[:, 1]) <= radius
 
 
+def behind_ball(ball, goal, gap=BEHIND_BALL):
+    """The point ``gap`` m behind ``ball`` (2,) on the line from ``goal`` (2,) through it, world frame (m):
+    where a robot pushes the ball straight at the goal. The ball itself when it sits on the goal's centre."""
+    to_goal = np.asarray(goal, dtype=np.float64) - ball
+    n = np.hypot(to_goal[0], to_goal[1])
+    return ball - gap * to_goal / n if n > 1e-9 else np.array(ball, dtype=np.float64)
+
+
 def ball_potential(envs, robot_pos, ball_pos):
-    """The optional shaping's potential ``Phi = -min_i |p_i - p_ball|`` (m) of each side: (2E,), rows
-    0..E-1 the learning teams, E..2E-1 the opponents (0 for a side without robots). robot_pos: one
-    (A_e + O_e, 2) array per env, ball_pos (E, 2), world frame."""
+    """The optional shaping's potential ``Phi = -min_i |p_i - q|`` (m) of each side, ``q`` the ball
+    (``ball_shaping_point="ball"``) or the point behind it as seen from the goal that side attacks
+    (``"behind"``): (2E,), rows 0..E-1 the learning teams, E..2E-1 the opponents (0 for a side
+    without robots). robot_pos: one (A_e + O_e, 2) array per env, ball_pos (E, 2), world frame."""
     out = np.zeros(2 * len(envs))
     for e, (env, p, b) in enumerate(zip(envs, robot_pos, ball_pos)):
-        for side, rows in ((0, p[:env.n_agents]), (1, p[env.n_agents:])):
+        for side, rows, goal in ((0, p[:env.n_agents], env.attack_goal), (1, p[env.n_agents:], env.defend_goal)):
             if len(rows):
-                out[side * len(envs) + e] = -np.sqrt(((rows - b) ** 2).sum(axis=1)).min()
+                q = b if env.ball_shaping_point == "ball" else behind_ball(b, goal)
+                out[side * len(envs) + e] = -np.sqrt(((rows - q) ** 2).sum(axis=1)).min()
     return out
 
 
@@ -437,9 +458,10 @@ def step_batch(envs, actions):
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
-        if (env.dt, env.scales, env.ball_shaping, env.reward_gamma) != (e0.dt, e0.scales, e0.ball_shaping,
-                                                                         e0.reward_gamma):
-            raise ValueError("step_batch: the envs must share dt, reward scales, ball_shaping and reward_gamma")
+        if (env.dt, env.scales, env.ball_shaping, env.reward_gamma, env.ball_shaping_point) != (
+                e0.dt, e0.scales, e0.ball_shaping, e0.reward_gamma, e0.ball_shaping_point):
+            raise ValueError("step_batch: the envs must share dt, reward scales, ball_shaping, "
+                             "ball_shaping_point and reward_gamma")
         env.check_actions(a)
     opp = opponent_commands(envs)
     worlds = [env.world for env in envs]

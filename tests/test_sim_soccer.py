@@ -223,15 +223,18 @@ def test_finishing_beats_lingering_for_any_time_left_with_the_papers_scales():
     assert 1 - linger / finish == pytest.approx(0.9982, abs=1e-4)
 
 
-def test_ball_shaping_is_off_by_default_and_telescopes_to_minus_the_first_potential():
-    """ball_approach = s (gamma Phi' - Phi), Phi = -(nearest robot to the ball): its discounted sum over a
-    match is -Phi_0 + gamma^T Phi_T, Phi_T = 0 after a goal; the opponents get theirs."""
+@pytest.mark.parametrize("point", ["ball", "behind"])
+def test_ball_shaping_is_off_by_default_and_telescopes_to_minus_the_first_potential(point):
+    """ball_approach = s (gamma Phi' - Phi), Phi = -(nearest robot to the ball, or to the point behind
+    it): its discounted sum over a match is -Phi_0 + gamma^T Phi_T, Phi_T = 0 after a goal; the
+    opponents get theirs."""
+    from sim.soccer import behind_ball
     env = soccer(n_robots=2, n_opponents=1, opponent="still")
     env.reset(seed=0)
     assert "ball_approach" not in env.step(_zeros(env))[4]["reward_terms"]        # the paper's terms only
     for gamma, match in ((0.99, "draw"), (0.95, "draw"), (0.99, "win")):
         env = soccer(n_robots=2, n_opponents=1, opponent="still", ball_shaping=2.0, reward_gamma=gamma,
-                     time_limit_s=6.0)
+                     time_limit_s=6.0, ball_shaping_point=point)
         if match == "win":       # the ball rolls into the attacked goal while the robots drive at it
             env.reset_to([[4.0, 2.0], [4.0, -2.0]], [0.0, 0.0], [[-6.0, 0.0]], [0.0], [6.0, 0.0], [3.0, 0.0],
                          defend_side="left")
@@ -241,7 +244,9 @@ def test_ball_shaping_is_off_by_default_and_telescopes_to_minus_the_first_potent
 
         def phi(team):
             rows = w.robot_pos[:R] if team else w.robot_pos[R:]
-            return -np.min(np.hypot(*(rows - w.ball_pos).T))
+            goal = env.attack_goal if team else env.defend_goal
+            q = w.ball_pos if point == "ball" else behind_ball(w.ball_pos, goal)
+            return -np.min(np.hypot(*(rows - q).T))
         phi0, ophi0, total, ototal, k = phi(True), phi(False), 0.0, 0.0, 0
         while not env.done:
             info = env.step(np.tile([1.0, 0.0, 0.0], (R, 1)))[4]
@@ -253,7 +258,7 @@ def test_ball_shaping_is_off_by_default_and_telescopes_to_minus_the_first_potent
         assert total == pytest.approx(2.0 * (-phi0 + gamma ** k * end), rel=1e-9, abs=1e-9)
         assert ototal == pytest.approx(2.0 * (-ophi0 + gamma ** k * oend), rel=1e-9, abs=1e-9)
     for bad in ({"ball_shaping": -1.0}, {"ball_shaping": float("inf")}, {"reward_gamma": 0.0},
-                {"reward_gamma": 1.5}):
+                {"reward_gamma": 1.5}, {"ball_shaping_point": "goal"}):
         with pytest.raises(ValueError, match=list(bad)[0]):
             soccer(**bad)
 
@@ -541,3 +546,19 @@ def test_render_figure_and_gif(tmp_path):
     _run(env)
     assert env.render() is not None
     assert env.render(tmp_path / "match.gif").exists()
+
+
+def test_behind_the_ball_potential_points_robots_round_to_the_side_away_from_the_goal():
+    """With ball_shaping_point="behind" a robot 0.6 m behind the ball (the ball between it and the goal
+    it attacks) has potential 0; the same distance on the goal's side of the ball costs 1.2 m."""
+    from sim.soccer import BEHIND_BALL, ball_potential
+    env = soccer(n_robots=1, n_opponents=1, opponent="still", ball_shaping=1.0, ball_shaping_point="behind")
+    env.reset_to([[0.0, 3.0]], [0.0], [[5.0, -3.0]], [0.0], [0.0, 0.0], defend_side="right")   # attacks x = -8
+    ball = np.array([[2.0, 0.0]])
+    behind = np.array([[2.0 + BEHIND_BALL, 0.0], [0.0, 5.0]])      # team robot, then the opponent
+    front = np.array([[2.0 - BEHIND_BALL, 0.0], [0.0, 5.0]])
+    assert ball_potential([env], [behind], ball)[0] == pytest.approx(0.0, abs=1e-12)
+    assert ball_potential([env], [front], ball)[0] == pytest.approx(-2 * BEHIND_BALL)
+    # the opponents attack x = +8: their point behind the ball is on the other side
+    opp = np.array([[9.0, 9.0], [2.0 - BEHIND_BALL, 0.0]])
+    assert ball_potential([env], [opp], ball)[1] == pytest.approx(0.0, abs=1e-12)
