@@ -71,6 +71,10 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
             if smp:
                 ax.plot([r["agent_steps"] / 1e6 for r in smp], [r["success_rate_sampled"] for r in smp], "s--",
                         color="C4", ms=3, lw=1, label="validation (sampled)")
+            demo = [r for r in vrows if np.isfinite(r.get("demo_success_rate", np.nan))]
+            if demo:                # navigation: the demo's setting (3 robots, 5 goals, open terrain)
+                ax.plot([r["agent_steps"] / 1e6 for r in demo], [r["demo_success_rate"] for r in demo], "^-.",
+                        color="C5", ms=3, lw=1, label="validation, demo setting (Beta mean)")
     ax.set_ylim(-0.02, 1.02)
     if np.isfinite(col.get("level_mean", np.full(len(x), np.nan))).any():
         lv = ax.twinx()
