@@ -16,7 +16,11 @@ towards the greedy matching):
 Rounds alternate the two so that a change of machine load hits both alike;
 the medians and their ratio are printed. Goal: training >= 0.6 x sim-only.
 ``--profile N`` adds the N most expensive functions of one training
-iteration (cProfile, cumulative time). ``--against REV`` also times the
+iteration (cProfile, cumulative time). ``--breakdown`` adds where the CPU
+time of a training run goes (simulation, the policy in the rollout, the PPO
+update and, inside it, the Linear layers' matrix products with their
+GFLOP/s beside a plain float32 matmul of the update's largest shape), and
+what the 0.6 goal asks of the learner. ``--against REV`` also times the
 training of another commit of this repository (checked out into a temporary
 git worktree, run in a subprocess with the same settings) in the same rounds,
 and prints this tree's training speed over that commit's. Timings on a shared machine are noisy:
@@ -112,6 +116,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="print the N top functions of training")
     ap.add_argument("--against", metavar="REV", help="also time the training of this git revision")
+    ap.add_argument("--breakdown", action="store_true", help="print where a training run's CPU time goes")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         other = None
@@ -125,7 +130,105 @@ def main(argv=None):
             if other:
                 subprocess.run(["git", "-C", repo, "worktree", "remove", "--force", other], check=False)
     _summary(args, sims, trains, others)
+    if args.breakdown:
+        breakdown(args.envs, args.steps_per_env, args.iterations, args.seed)
     return 0
+
+
+def breakdown(n_envs, steps_per_env, iterations, seed):
+    """CPU time (thread_time) of one training run split by where it is spent; prints a table."""
+    import gee.layers as layers
+    import rl.ppo as ppo_mod
+    clock = time.thread_time
+    spent = {"sim": 0.0, "policy": 0.0, "update": 0.0, "linear": 0.0}
+    flops = [0.0]
+    in_update = [False]
+    originals = {}
+
+    def timed(owner, name, key):
+        fn = getattr(owner, name)
+        originals[(owner, name)] = fn
+
+        def wrapper(*a, **k):
+            t = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[key] += clock() - t
+        setattr(owner, name, wrapper)
+
+    lin_fwd, lin_bwd = layers.Linear.forward, layers.Linear.backward
+
+    def fwd(self, x):
+        if not in_update[0]:
+            return lin_fwd(self, x)
+        t = clock()
+        y = lin_fwd(self, x)
+        spent["linear"] += clock() - t
+        flops[0] += 2.0 * x.shape[0] * self.params["weight"].size
+        return y
+
+    def bwd(self, dout, param_grads=True, input_grad=True, input_cols=None):
+        if not in_update[0]:
+            return lin_bwd(self, dout, param_grads, input_grad, input_cols)
+        t = clock()
+        dx = lin_bwd(self, dout, param_grads, input_grad, input_cols)
+        spent["linear"] += clock() - t
+        n, (out_dim, in_dim) = dout.shape[0], self.params["weight"].shape
+        cols = in_dim if input_cols is None else len(range(in_dim)[input_cols])
+        flops[0] += 2.0 * n * out_dim * ((in_dim if param_grads else 0) + (cols if input_grad else 0))
+        return dx
+
+    upd = ppo_mod.PPO.update
+
+    def update(self, *a, **k):
+        in_update[0] = True
+        t = clock()
+        try:
+            return upd(self, *a, **k)
+        finally:
+            spent["update"] += clock() - t
+            in_update[0] = False
+
+    cfg = PPOConfig(num_steps_per_env=steps_per_env)
+    venv = make_venv(n_envs, seed)
+    timed(venv, "step", "sim")
+    timed(ppo_mod.PPO, "act", "policy")
+    timed(ppo_mod.PPO, "value", "policy")
+    layers.Linear.forward, layers.Linear.backward, ppo_mod.PPO.update = fwd, bwd, update
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            t0 = clock()
+            s = train(venv, out, iterations=iterations, config=cfg, network={"encoder": "gee", "dtype": np.float32},
+                      seed=seed, verbose=False, plot=False, checkpoint_every=10 ** 6)
+            total = clock() - t0
+    finally:
+        for (owner, name), fn in originals.items():
+            if owner is not venv:
+                setattr(owner, name, fn)
+        layers.Linear.forward, layers.Linear.backward, ppo_mod.PPO.update = lin_fwd, lin_bwd, upd
+    rows = max(1, s["agent_steps"] // (iterations * cfg.num_mini_batches))        # rows of one minibatch
+    a = np.random.default_rng(0).standard_normal((rows, 188)).astype(np.float32)
+    b = np.random.default_rng(1).standard_normal((188, 128)).astype(np.float32)
+    reps, t = 50, clock()
+    for _ in range(50):
+        a @ b
+    mm = 2.0 * rows * 188 * 128 * reps / (clock() - t) / 1e9
+    other = total - spent["sim"] - spent["policy"] - spent["update"]
+    learner = total - spent["sim"]
+    print(f"where the CPU time of {iterations} training iterations goes (thread_time, one run, "
+          f"{s['agent_steps']:,} agent-steps, env reset included):")
+    for label, v in (("simulation (VecEnv.step, incl. auto-resets)", spent["sim"]),
+                     ("policy in the rollout (act, value)", spent["policy"]),
+                     ("PPO update", spent["update"]),
+                     ("  of which Linear layers' matrix products", spent["linear"]),
+                     ("trainer and the rest (storage, GAE, reset, logs)", other)):
+        print(f"  {label:<50s} {v:7.2f} s  {100 * v / total:5.1f} %")
+    print(f"  Linear layers in the update: {flops[0] / 1e9:.2f} GFLOP at {flops[0] / max(spent['linear'], 1e-9) / 1e9:.1f} "
+          f"GFLOP/s; a plain float32 ({rows} x 188) @ (188 x 128) matmul here: {mm:.1f} GFLOP/s")
+    print(f"  learner (everything but the simulation) / simulation: {learner / max(spent['sim'], 1e-9):.2f}; "
+          f"training >= 0.6 x sim only needs <= {1 / 0.6 - 1:.2f}")
+    return spent
 
 
 def _rounds(args, other):

@@ -113,3 +113,20 @@ for m in success_rate success_rate_sampled; do
 done
 # the demo's setting for seed 1's final policy (100 episodes):
 multientity demo --checkpoint $L4/lin_s1/policy.npz --episodes 100 --no-gif --out runs/l14/demo100
+
+# ---- fifth round (runs/l15): the top curriculum level no longer absorbs (--curriculum-replay: a success at
+# ---- level 9 sends the env to a uniformly drawn level); validation also in the demo's setting ----
+R5="$R4 --curriculum-replay"
+$R5 --seed 1 --out runs/l15/replay_s1      # seeds 1 and 2 at commit c1595e2 (bias gradients as a row sum)
+$R5 --seed 2 --out runs/l15/replay_s2
+$R5 --seed 0 --out runs/l15/replay_s0      # from commit 7b3df79 on (bias gradients as 1^T dy: other rounding)
+# the round-4 centroid run continued to its 1,000 iterations (fresh episodes on resume):
+cp -r runs/l14/lincentroid_s0 runs/l15/lincentroid_s0
+multientity train centroid --out runs/l15/lincentroid_s0 --resume --iterations 1000
+# the final checkpoints: cross-corridor test (200), demo setting (100), zero-shot 6 and 8 robots, both modes
+python reports/navigation/evaluate_seeds.py runs/l15/replay_s0 runs/l15/replay_s1 runs/l15/replay_s2 \
+  > reports/navigation/learner/round5/evaluate_seeds.md
+# round 4's final policies on open terrain with 3 robots and 3 or 4 goals (the forgetting):
+multientity demo --checkpoint $L4/lin_s1/policy.npz --goals 3 --episodes 100 --no-gif --out runs/l15/d3
+multientity demo --checkpoint $L4/lin_s1/policy.npz --goals 4 --episodes 100 --no-gif --out runs/l15/d4
+multientity demo --goals 4 --episodes 100 --no-gif --out runs/l15/d4_shipped
