@@ -136,7 +136,9 @@ def main(argv=None):
 
 
 def breakdown(n_envs, steps_per_env, iterations, seed):
-    """CPU time (thread_time) of one training run split by where it is spent; prints a table."""
+    """CPU time of one training run split by where it is spent; prints a table. The clock is
+    ``time.thread_time`` (this thread only): with more than one BLAS thread the workers' time is
+    left out, so the breakdown is meant for OPENBLAS_NUM_THREADS=1 (this script's default)."""
     import gee.layers as layers
     import rl.ppo as ppo_mod
     clock = time.thread_time
@@ -192,11 +194,11 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
 
     cfg = PPOConfig(num_steps_per_env=steps_per_env)
     venv = make_venv(n_envs, seed)
-    timed(venv, "step", "sim")
-    timed(ppo_mod.PPO, "act", "policy")
-    timed(ppo_mod.PPO, "value", "policy")
-    layers.Linear.forward, layers.Linear.backward, ppo_mod.PPO.update = fwd, bwd, update
     try:
+        timed(venv, "step", "sim")
+        timed(ppo_mod.PPO, "act", "policy")
+        timed(ppo_mod.PPO, "value", "policy")
+        layers.Linear.forward, layers.Linear.backward, ppo_mod.PPO.update = fwd, bwd, update
         with tempfile.TemporaryDirectory() as out:
             t0 = clock()
             s = train(venv, out, iterations=iterations, config=cfg, network={"encoder": "gee", "dtype": np.float32},

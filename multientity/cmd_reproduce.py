@@ -31,7 +31,8 @@ import numpy as np
 
 from gee.checkpoint import write_json_atomic, write_text_atomic
 from multientity.cli import report_folder
-from multientity.evaluation import make_agent, run_episodes, run_episodes_batched, summarize, wilson_interval
+from multientity.evaluation import (fits_demo_setting, make_agent, run_episodes, run_episodes_batched, summarize,
+                                    wilson_interval)
 from rl import load_policy
 
 HELP = "regenerate a report (navigation, packing, soccer) from the shipped checkpoints, beside the paper's numbers"
@@ -248,6 +249,8 @@ def _seed_spread(args):
             opts = {k: v for k, v in policy.spec.get("extra", {}).get("env_options", {}).items()
                     if k not in ("n_robots", "n_goals", "terrain", "curriculum_replay")}
             for label, terrain, R, G, seed in SPREAD_SETTINGS:
+                if terrain == "open" and not fits_demo_setting(policy):
+                    continue                      # a concatenation policy takes at most max_entities goals
                 n = args.episodes if seed is None else args.zero_shot_episodes
                 seed = args.seed if seed is None else seed
                 print(f"seed spread: {run_name}, {label} ({n} episodes)", flush=True)
@@ -268,7 +271,8 @@ def _seed_spread_section(args, spread):
          f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "
          f"{args.zero_shot_episodes}`. Episodes of one setting are stepped together "
          "(`run_episodes_batched`), so a figure can differ by an episode from a one-at-a-time evaluation "
-         "(BLAS rounding of batched rows).", "",
+         "(BLAS rounding of batched rows). A concatenation policy built for 4 entities cannot take the demo's "
+         "5 goals (—).", "",
          "| encoder | run | iteration | " + " | ".join(f"{label} success (95 % CI) | completion (s)"
                                                         for label, *_ in SPREAD_SETTINGS) + " |",
          "|---|---|---|" + "---|---|" * len(SPREAD_SETTINGS)]
@@ -276,11 +280,14 @@ def _seed_spread_section(args, spread):
         for run_name, by_setting in runs.items():
             it = next(iter(by_setting.values()))["iteration"]
             L.append(f"| {name} | {run_name} | {it} | " + " | ".join(
-                f"{_pct(by_setting[label])} | {_ct(by_setting[label])}" for label, *_ in SPREAD_SETTINGS) + " |")
+                f"{_pct(by_setting[label])} | {_ct(by_setting[label])}" if label in by_setting else "— | —"
+                for label, *_ in SPREAD_SETTINGS) + " |")
     L += ["", "| encoder | setting | runs | success min / median / max |", "|---|---|---|---|"]
     for name, runs in spread.items():
         for label, *_ in SPREAD_SETTINGS:
-            xs = [by[label]["success_rate"] for by in runs.values()]
+            xs = [by[label]["success_rate"] for by in runs.values() if label in by]
+            if not xs:
+                continue
             L.append(f"| {name} | {label} | {len(xs)} | {100 * min(xs):.1f} / {100 * float(np.median(xs)):.1f} / "
                      f"{100 * max(xs):.1f} % |")
     return L
@@ -343,10 +350,10 @@ CURVE_SECTIONS = (
 
 TRAINING_VALIDATION = (
     "### Validation during training",
-    "Every `--validate-every` iterations the run saved a snapshot and scored it on 50 cross-corridor episodes "
-    "(seeds 5000 + k) with Beta-mean actions and with sampled ones, and (newer runs) in the demo's setting "
-    "(`validation.csv` of `multientity train navigation --validate-every N`). The shipped checkpoint is the "
-    "run's final one: the validation plays no part in choosing it.")
+    "Every {every} iterations the run saved a snapshot and scored it on {n} cross-corridor episodes "
+    "(seeds {seed} + k) with Beta-mean actions and with sampled ones, and (newer runs) on {n} episodes of the "
+    "demo's setting with the same seeds ({seed} + k, not the 0 + k of `multientity demo`) "
+    "(`validation.csv` of `multientity train navigation --validate-every N`). {choice}")
 
 
 def _training_validation(path: pathlib.Path):
@@ -361,6 +368,7 @@ def _training_validation_section(args, name, rows):
     if run_json.is_file():
         settings = json.loads(run_json.read_text()).get("settings", {})
     n = int(settings.get("validate_episodes") or 50)
+    every, vseed = settings.get("validate_every") or "N", settings.get("validate_seed", 5000)
     has = {k: k in rows[0] for k in ("success_rate_sampled", "demo_success_rate")}
 
     def cell(r, key):
@@ -369,17 +377,21 @@ def _training_validation_section(args, name, rows):
         p = float(r[key])
         lo, hi = wilson_interval(round(p * n), n)
         return f"{100 * p:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
-    L = ["", f"{TRAINING_VALIDATION[0]} ({name})", "", TRAINING_VALIDATION[1], "",
+    shipped = load_policy(getattr(args, name)).spec.get("iteration")
+    progress = _eval_rows(pathlib.Path(args.logs) / f"{name}_progress.csv")
+    last = int(float(progress[-1]["iteration"])) if progress else None
+    final = shipped is not None and last is not None and int(shipped) == last
+    choice = ("The shipped checkpoint is the run's final one: the validation plays no part in choosing it."
+              if final else "The shipped checkpoint is not this run's final one (see the check below).")
+    L = ["", f"{TRAINING_VALIDATION[0]} ({name})", "",
+         TRAINING_VALIDATION[1].format(every=every, n=n, seed=vseed, choice=choice), "",
          "| iteration | training time (min) | agent-steps | cross-corridor, Beta mean | cross-corridor, sampled | "
          "demo setting, Beta mean |", "|---|---|---|---|---|---|"]
     for r in rows:
         L.append(f"| {r['iteration']} | {float(r['time_s']) / 60:.1f} | {int(float(r['agent_steps'])):,} | "
                  f"{cell(r, 'success_rate')} | {cell(r, 'success_rate_sampled')} | {cell(r, 'demo_success_rate')} |")
-    shipped = load_policy(getattr(args, name)).spec.get("iteration")
-    progress = _eval_rows(pathlib.Path(args.logs) / f"{name}_progress.csv")
-    last = int(float(progress[-1]["iteration"])) if progress else None
     L += ["", f"Check: {name} ships iteration {shipped}; its training log ends at iteration {last}"
-          + ("" if last is None or int(shipped) == last else " (differs!)") + "."]
+          + ("" if final else " (differs!)") + "."]
     return L
 
 

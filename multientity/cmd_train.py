@@ -38,7 +38,7 @@ import numpy as np
 
 import sim
 from gee.checkpoint import write_json_atomic
-from multientity.evaluation import SampledActions, run_episodes_batched, summarize
+from multientity.evaluation import DEMO_GOALS, SampledActions, fits_demo_setting, run_episodes_batched, summarize
 from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
@@ -229,18 +229,21 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     ``seed + k``, batched; the training options fix the observation layout. Scored with
     Beta-mean actions and again with sampled ones (columns ``..._sampled``, stream seeded ``seed``),
     and with Beta-mean actions in the demo's setting (3 robots, 5 goals, open terrain; columns
-    ``demo_...``): the cross-corridor layout alone cannot see a policy forget the open terrains."""
+    ``demo_...``; not for a concatenation policy, which cannot take 5 goals): the cross-corridor
+    layout alone cannot see a policy forget the open terrains."""
 
     if episodes < 1:
         raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
     kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_goals", "terrain", "curriculum_replay")}
     cross = dict(kw, n_robots=4, n_goals=3, terrain="cross_corridor", shaping=False)
-    demo = dict(kw, n_robots=3, n_goals=5, terrain="open", shaping=False)
+    demo = dict(kw, n_robots=3, n_goals=DEMO_GOALS, terrain="open", shaping=False)
 
     def validate(policy):
         row = {}
-        for prefix, setting, agents in (("", cross, (("", policy), ("_sampled", SampledActions(policy, seed)))),
-                                        ("demo_", demo, (("", policy),))):
+        settings = [("", cross, (("", policy), ("_sampled", SampledActions(policy, seed))))]
+        if fits_demo_setting(policy):
+            settings.append(("demo_", demo, (("", policy),)))
+        for prefix, setting, agents in settings:
             for suffix, agent in agents:
                 s = summarize(run_episodes_batched(setting, agent, episodes, seed))
                 ct = s["completion_time_mean_s"]
@@ -277,9 +280,10 @@ def settle_resume(args, out: pathlib.Path) -> int:
         raise ValueError(f"--resume: {out} holds no run to continue (checkpoint.npz and run.json)")
     stored = json.loads((out / "run.json").read_text())["settings"]
     defaults = _defaults(args.task)
-    clash = [f"--{k.replace('_', '-')} {getattr(args, k)!r} (the run has {stored.get(k)!r})"
-             for k in RUN_DEFINING if k in stored and getattr(args, k, None) != defaults.get(k)
-             and getattr(args, k, None) != stored[k]]
+    # an option the run.json lacks (a run from before the option existed) ran at its default
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)!r} (the run has {stored.get(k, defaults.get(k))!r})"
+             for k in RUN_DEFINING if getattr(args, k, None) != defaults.get(k)
+             and getattr(args, k, None) != stored.get(k, defaults.get(k))]
     if clash:
         raise ValueError("--resume: these options contradict the run in " + f"{out}: " + "; ".join(clash))
     for k in RUN_DEFINING:
@@ -326,6 +330,10 @@ def run(args) -> int:
         raise ValueError("--envs and --steps-per-env must be >= 1")
     if args.resume and args.overwrite:
         raise ValueError("--resume and --overwrite exclude each other")
+    if args.curriculum_replay and (args.task != "navigation" or args.terrain != "curriculum"):
+        raise ValueError("--curriculum-replay: only for navigation on the terrain curriculum (--terrain curriculum)")
+    if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
+        raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
     prepare_folder(args, out)
     if args.resume:

@@ -49,6 +49,16 @@ def episode_env_kwargs(args, record: bool) -> dict:
     return kw
 
 
+DEMO_GOALS = 5                      # the demo's setting (multientity demo): 3 robots, 5 goals, open terrain
+
+
+def fits_demo_setting(policy) -> bool:
+    """False for a concatenation policy built with fewer entity slots than the demo's 5 goals
+    (its encoder refuses more entities than it was built for; the GEE takes any number)."""
+    arch = policy.spec.get("architecture", {})
+    return arch.get("encoder", "gee") != "concat" or int(arch.get("max_entities", 0)) >= DEMO_GOALS
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95 % Wilson score interval of a success probability."""
     if n == 0:

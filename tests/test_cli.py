@@ -1,5 +1,6 @@
 """The console command: help lists what exists; gradcheck passes."""
 
+import json
 import os
 import pathlib
 import subprocess
@@ -311,25 +312,63 @@ def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_che
                      "--validate-episodes", "2", "--out", str(run)]) == 0
     header = (run / "validation.csv").read_text().splitlines()[0].split(",")
     assert {"success_rate", "success_rate_sampled", "demo_success_rate", "demo_goals_reached_fraction"} <= set(header)
+    assert json.loads((run / "run.json").read_text())["env_options"]["curriculum_replay"] is True
     logs, seeds = tmp_path / "logs", tmp_path / "seed_runs"
     logs.mkdir()
     for name in ("progress.csv", "validation.csv", "run.json"):
         shutil.copy(run / name, logs / f"gee_{name}")
-    for s in (0, 1):
+    for s in (0, 1):              # the shipped policy twice (it reaches goals, so the numbers are not all 0)
         (seeds / f"gee_s{s}").mkdir(parents=True)
-        shutil.copy(run / "policy.npz", seeds / f"gee_s{s}" / "policy.npz")
+        shutil.copy(ROOT / "checkpoints" / "navigation_gee.npz", seeds / f"gee_s{s}" / "policy.npz")
+    (seeds / "concat_s0").mkdir()                 # 4 entity slots: no demo setting (5 goals)
+    shutil.copy(ROOT / "checkpoints" / "navigation_concat.npz", seeds / "concat_s0" / "policy.npz")
     args = argparse.Namespace(seed_runs=str(seeds), episodes=2, zero_shot_episodes=2, seed=1000, logs=str(logs),
                               gee=str(run / "policy.npz"), concat=str(run / "policy.npz"))
     spread = cmd_reproduce._seed_spread(args)
-    assert sorted(spread["gee"]) == ["gee_s0", "gee_s1"] and "concat" not in spread
+    assert sorted(spread["gee"]) == ["gee_s0", "gee_s1"] and list(spread["concat"]) == ["concat_s0"]
     for by in spread["gee"].values():
         assert by["cross-corridor test"]["episodes"] == 2 and by["demo setting"]["seed"] == 0
-    # the same policy twice: the same numbers (seeded, batched)
-    assert spread["gee"]["gee_s0"]["demo setting"]["success_rate"] == spread["gee"]["gee_s1"]["demo setting"]["success_rate"]
+    assert list(spread["concat"]["concat_s0"]) == ["cross-corridor test"]
+    # the same policy twice: the same episodes, the same outcomes (seeded, batched)
+    a, b = spread["gee"]["gee_s0"], spread["gee"]["gee_s1"]
+    assert a == b and a["demo setting"]["goals_reached_fraction"] > 0
     text = "\n".join(cmd_reproduce._seed_spread_section(args, spread))
-    assert "| gee | gee_s0 | 2 |" in text and "| gee | demo setting | 2 |" in text
+    assert "| gee | gee_s0 | 400 |" in text and "| gee | demo setting | 2 |" in text
+    assert "| concat | concat_s0 |" in text and "— | — |" in text and "| concat | demo setting |" not in text
     text = "\n".join(cmd_reproduce._curve_sections(args))
     assert "### Validation during training (gee)" in text
     assert "Check: gee ships iteration 2; its training log ends at iteration 2." in text
+    assert "every 1 iterations" in text.lower() and "on 2 cross-corridor episodes" in text
+    assert "the validation plays no part in choosing it" in text
     assert cmd_reproduce._seed_spread(argparse.Namespace(seed_runs="")) == {}
+    # a concatenation run validates without the demo setting (it cannot take 5 goals)
+    crun = tmp_path / "crun"
+    assert cli.main(["train", "navigation", "--encoder", "concat", "--iterations", "1", "--envs", "2",
+                     "--steps-per-env", "8", "--num-mini-batches", "2", "--num-learning-epochs", "1",
+                     "--robots", "1-2", "--goals", "1", "--terrain", "open", "--validate-every", "1",
+                     "--validate-episodes", "1", "--out", str(crun)]) == 0
+    header = (crun / "validation.csv").read_text().splitlines()[0].split(",")
+    assert "success_rate" in header and "demo_success_rate" not in header
+    # flags that would be ignored are refused
+    for bad, msg in ((["navigation", "--terrain", "open", "--curriculum-replay"], "--curriculum-replay"),
+                     (["soccer", "--ball-shaping-point", "behind"], "--ball-shaping-point")):
+        err = _error_line(capsys, ["train"] + bad + ["--iterations", "1", "--out", str(tmp_path / "bad")])
+        assert msg in err, bad
+    capsys.readouterr()
+
+
+def test_resume_refuses_a_new_option_the_older_run_never_had(tmp_path, capsys):
+    """A run.json from before an option existed ran at that option's default: resuming it with the
+    option set would change the run midway, so it is refused like any contradicting option."""
+    out = tmp_path / "run"
+    small = ["--envs", "2", "--steps-per-env", "8", "--num-mini-batches", "2", "--num-learning-epochs", "1",
+             "--robots", "1", "--goals", "1", "--out", str(out)]
+    assert cli.main(["train", "navigation", "--iterations", "1"] + small) == 0
+    meta = json.loads((out / "run.json").read_text())
+    del meta["settings"]["curriculum_replay"]                      # as written before the option existed
+    (out / "run.json").write_text(json.dumps(meta))
+    err = _error_line(capsys, ["train", "navigation", "--iterations", "2", "--resume", "--curriculum-replay",
+                               "--out", str(out)])
+    assert "contradict" in err and "--curriculum-replay True (the run has None)" in err
+    assert cli.main(["train", "navigation", "--iterations", "2", "--resume", "--out", str(out)]) == 0
     capsys.readouterr()
