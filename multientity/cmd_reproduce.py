@@ -339,7 +339,7 @@ CURVE_SECTIONS = (
      "Checkpoints copied from the long runs (`long_run_<encoder>_*`) every 5 minutes, each evaluated on "
      "50 cross-corridor episodes with seeds 5000 + k (`multientity eval <checkpoints> --terrain "
      "cross_corridor --episodes 50 --seed 5000 --csv reports/navigation/<encoder>_validation.csv`). "
-     "Each encoder ships the checkpoint with the highest validation success (ties: more goals "
+     "Each policy listed here ships the checkpoint with the highest validation success (ties: more goals "
      "reached); the test episodes above (seeds 1000 + k) play no part in the choice. Training is "
      "deterministic, so the checkpoint at iteration k is what `multientity train ... --iterations k` "
      "gives."),
