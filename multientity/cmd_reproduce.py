@@ -62,6 +62,9 @@ def _navigation_arguments(parser):
     parser.add_argument("--concat", default=str(ROOT / "checkpoints" / "navigation_concat.npz"))
     parser.add_argument("--logs", default=str(ROOT / "reports" / "navigation"),
                         help="folder with <encoder>_progress.csv training logs")
+    parser.add_argument("--gee-run", default=str(ROOT / "reports" / "navigation" / "seed_runs" / "gee_s0"),
+                        help="the training run --gee is the final checkpoint of: its progress.csv, validation.csv "
+                             "and run.json stand in for <logs>/gee_*; its folder needs no policy.npz (--gee is it)")
     parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs"),
                         help="folder of training runs <encoder>_s<seed>/, each with its final policy.npz, for the "
                              "seed spread ('' skips it)")
@@ -106,6 +109,23 @@ def _training_row(path: pathlib.Path):
             "agent_steps_per_s": steps / t if t > 0 else float("nan"),
             "final_train_success": float(last["success_rate"]),
             "first_90_train_min": float(first90["time_s"]) / 60 if first90 else None}
+
+
+def _log(args, name: str, kind: str) -> pathlib.Path:
+    """Where the ``kind`` ("progress", "validation", "run", "test_curve") log of encoder ``name`` is:
+    in the shipped run's folder (``--gee-run``, when it holds a run.json) or ``<logs>/<name>_<kind>``."""
+    run = getattr(args, f"{name}_run", None)
+    if run and (pathlib.Path(run) / "run.json").is_file():
+        return pathlib.Path(run) / ("run.json" if kind == "run" else f"{kind}.csv")
+    return pathlib.Path(args.logs) / (f"{name}_run.json" if kind == "run" else f"{name}_{kind}.csv")
+
+
+def _rel(path: pathlib.Path) -> str:
+    """A path relative to the checkout when inside it (as the report quotes files)."""
+    try:
+        return str(pathlib.Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
 
 
 def _num(text: str, fmt: str) -> str:
@@ -228,15 +248,22 @@ SPREAD_SETTINGS = (("cross-corridor test", "cross_corridor", 4, 3, None), ("demo
 
 
 def _seed_runs(args):
-    """{encoder: [(run folder, policy.npz)]} under --seed-runs (<encoder>_s<seed>/policy.npz), sorted."""
+    """{encoder: [(run folder, policy.npz)]} under --seed-runs (<encoder>_s<seed>/policy.npz), sorted; the
+    folder of --gee-run may hold no policy.npz: the shipped --gee checkpoint is its final one."""
     root = pathlib.Path(args.seed_runs) if args.seed_runs else None
     if root is None or not root.is_dir():
         return {}
     runs = {}
     for name in ("gee", "concat"):
-        found = sorted(p for p in root.glob(f"{name}_s*/policy.npz"))
+        shipped = getattr(args, f"{name}_run", None)
+        found = []
+        for d in sorted(p for p in root.glob(f"{name}_s*") if p.is_dir()):
+            if (d / "policy.npz").is_file():
+                found.append((d.name, d / "policy.npz"))
+            elif shipped and d.resolve() == pathlib.Path(shipped).resolve():
+                found.append((d.name, pathlib.Path(getattr(args, name))))       # the shipped checkpoint is its final
         if found:
-            runs[name] = [(p.parent.name, p) for p in found]
+            runs[name] = found
     return runs
 
 
@@ -318,19 +345,21 @@ def _gif_section(gifs, out):
 
 
 def _training_section(args):
-    train = {name: _training_row(pathlib.Path(args.logs) / f"{name}_progress.csv") for name in ("gee", "concat")}
+    train = {name: _training_row(_log(args, name, "progress")) for name in ("gee", "concat")}
     L = ["", "## Time to train", "",
          "| policy | iterations | wall time (min) | agent-steps | agent-steps/s | training success at the end "
          "(last 100 episodes, curriculum) | first time ≥ 90 % in training (min) |", "|---|---|---|---|---|---|---|"]
     for name, tr in train.items():
         if tr is None:
-            L.append(f"| {name} | (no log at {args.logs}/{name}_progress.csv) | | | | | |")
+            L.append(f"| {name} | (no log at {_log(args, name, 'progress')}) | | | | | |")
             continue
         first = "%.1f" % tr["first_90_train_min"] if tr["first_90_train_min"] is not None else "never"
         L.append(f"| {name} | {tr['iterations']} | {tr['time_min']:.1f} | {tr['agent_steps']:,} | "
                  f"{tr['agent_steps_per_s']:.0f} | {100 * tr['final_train_success']:.1f} % | {first} |")
-    return L + ["", "Training commands and settings: `reports/navigation/<encoder>_run.json`; learning curves: "
-                "`reports/navigation/<encoder>_learning_curves.png`. Reward shaping of the shipped policies: "
+    where = {name: _log(args, name, "run") for name in ("gee", "concat")}
+    return L + ["", "Training commands and settings: " + "; ".join(
+                f"{name} `{_rel(p)}` (learning curves beside it)" for name, p in where.items())
+                + ". Reward shaping of the shipped policies: "
                 f"GEE {_shaping(args.gee)}; concatenation {_shaping(args.concat)} (`sim/navigation.py`)."]
 
 
@@ -364,7 +393,7 @@ def _training_validation(path: pathlib.Path):
 
 def _training_validation_section(args, name, rows):
     settings = {}
-    run_json = pathlib.Path(args.logs) / f"{name}_run.json"
+    run_json = _log(args, name, "run")
     if run_json.is_file():
         settings = json.loads(run_json.read_text()).get("settings", {})
     n = int(settings.get("validate_episodes") or 50)
@@ -378,7 +407,7 @@ def _training_validation_section(args, name, rows):
         lo, hi = wilson_interval(round(p * n), n)
         return f"{100 * p:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
     shipped = load_policy(getattr(args, name)).spec.get("iteration")
-    progress = _eval_rows(pathlib.Path(args.logs) / f"{name}_progress.csv")
+    progress = _eval_rows(_log(args, name, "progress"))
     last = int(float(progress[-1]["iteration"])) if progress else None
     final = shipped is not None and last is not None and int(shipped) == last
     choice = ("The shipped checkpoint is the run's final one: the validation plays no part in choosing it."
@@ -398,11 +427,11 @@ def _training_validation_section(args, name, rows):
 def _curve_sections(args):
     L = []
     for name in ("gee", "concat"):
-        rows = _training_validation(pathlib.Path(args.logs) / f"{name}_validation.csv")
+        rows = _training_validation(_log(args, name, "validation"))
         if rows:
             L += _training_validation_section(args, name, rows)
     for suffix, title, text in CURVE_SECTIONS:
-        curve_rows = {name: _eval_rows(pathlib.Path(args.logs) / f"{name}_{suffix}.csv") for name in ("gee", "concat")}
+        curve_rows = {name: _eval_rows(_log(args, name, suffix)) for name in ("gee", "concat")}
         curve_rows = {k: (None if v and "time_s" in v[0] else v) for k, v in curve_rows.items()}
         if not any(curve_rows.values()):
             continue

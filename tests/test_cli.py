@@ -315,25 +315,28 @@ def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_che
     assert json.loads((run / "run.json").read_text())["env_options"]["curriculum_replay"] is True
     logs, seeds = tmp_path / "logs", tmp_path / "seed_runs"
     logs.mkdir()
+    shipped_run = seeds / "gee_s0"           # the shipped run: its logs, no policy.npz (--gee is its final one)
+    shipped_run.mkdir(parents=True)
     for name in ("progress.csv", "validation.csv", "run.json"):
-        shutil.copy(run / name, logs / f"gee_{name}")
-    for s in (0, 1):              # the shipped policy twice (it reaches goals, so the numbers are not all 0)
+        shutil.copy(run / name, shipped_run / name)
+    for s in (1, 2):              # the shipped policy twice (it reaches goals, so the numbers are not all 0)
         (seeds / f"gee_s{s}").mkdir(parents=True)
         shutil.copy(ROOT / "checkpoints" / "navigation_gee.npz", seeds / f"gee_s{s}" / "policy.npz")
     (seeds / "concat_s0").mkdir()                 # 4 entity slots: no demo setting (5 goals)
     shutil.copy(ROOT / "checkpoints" / "navigation_concat.npz", seeds / "concat_s0" / "policy.npz")
     args = argparse.Namespace(seed_runs=str(seeds), episodes=2, zero_shot_episodes=2, seed=1000, logs=str(logs),
-                              gee=str(run / "policy.npz"), concat=str(run / "policy.npz"))
+                              gee=str(run / "policy.npz"), concat=str(run / "policy.npz"), gee_run=str(shipped_run))
     spread = cmd_reproduce._seed_spread(args)
-    assert sorted(spread["gee"]) == ["gee_s0", "gee_s1"] and list(spread["concat"]) == ["concat_s0"]
+    assert sorted(spread["gee"]) == ["gee_s0", "gee_s1", "gee_s2"] and list(spread["concat"]) == ["concat_s0"]
+    assert spread["gee"]["gee_s0"]["demo setting"]["iteration"] == 2          # --gee stands in for the folder
     for by in spread["gee"].values():
         assert by["cross-corridor test"]["episodes"] == 2 and by["demo setting"]["seed"] == 0
     assert list(spread["concat"]["concat_s0"]) == ["cross-corridor test"]
     # the same policy twice: the same episodes, the same outcomes (seeded, batched)
-    a, b = spread["gee"]["gee_s0"], spread["gee"]["gee_s1"]
+    a, b = spread["gee"]["gee_s1"], spread["gee"]["gee_s2"]
     assert a == b and a["demo setting"]["goals_reached_fraction"] > 0
     text = "\n".join(cmd_reproduce._seed_spread_section(args, spread))
-    assert "| gee | gee_s0 | 400 |" in text and "| gee | demo setting | 2 |" in text
+    assert "| gee | gee_s1 | 400 |" in text and "| gee | demo setting | 3 |" in text
     assert "| concat | concat_s0 |" in text and "— | — |" in text and "| concat | demo setting |" not in text
     text = "\n".join(cmd_reproduce._curve_sections(args))
     assert "### Validation during training (gee)" in text
