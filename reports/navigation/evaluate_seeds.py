@@ -39,6 +39,9 @@ def main():
     ap.add_argument("policies", nargs="+")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--scale", type=float, default=1.0, help="episodes x this (a quick look: 0.1)")
+    ap.add_argument("--mean-only", action="store_true", help="Beta-mean actions only (no sampled-action rows)")
+    ap.add_argument("--settings", default=None,
+                    help="comma-separated setting labels to run (default all: " + ", ".join(s[0] for s in SETTINGS) + ")")
     args = ap.parse_args()
     paths = [pathlib.Path(p) / "policy.npz" if pathlib.Path(p).is_dir() else pathlib.Path(p) for p in args.policies]
     table = {}
@@ -46,9 +49,12 @@ def main():
     print("|---|---|---|---|---|")
     for path in paths:
         policy = load_policy(path)
+        wanted = None if args.settings is None else {x.strip() for x in args.settings.split(",")}
         for label, terrain, R, G, n in SETTINGS:
+            if wanted is not None and label not in wanted:
+                continue
             n = max(1, int(round(n * args.scale)))
-            for sampled in (False, True):
+            for sampled in ((False,) if args.mean_only else (False, True)):
                 s = score(policy, terrain, R, G, n, args.seed, sampled)
                 k = round(s["success_rate"] * n)
                 lo, hi = wilson_interval(k, n)
