@@ -38,8 +38,10 @@ def add_arguments(parser):
                         help="a recipe's label and its runs (training folders or validation CSVs)")
     parser.add_argument("--threshold", type=float, default=0.9, help="validation success to reach and hold")
     parser.add_argument("--out", default="runs/compare_runs.md", help="markdown file to write (PNG beside it)")
-    parser.add_argument("--metric", default="success_rate", choices=("success_rate", "success_rate_sampled"),
-                        help="validation column to compare: Beta-mean actions (default) or sampled actions")
+    parser.add_argument("--metric", default="success_rate",
+                        choices=("success_rate", "success_rate_sampled", "demo_success_rate"),
+                        help="validation column to compare: cross-corridor with Beta-mean actions (default) or "
+                             "sampled actions, or the demo's setting (navigation runs from round 5 on)")
     parser.add_argument("--training-at", default=None, metavar="IT,IT,...",
                         help="also tabulate training success, curriculum level and return at these "
                              "iterations (from each run's progress.csv)")

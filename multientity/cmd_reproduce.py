@@ -62,9 +62,11 @@ def _navigation_arguments(parser):
     parser.add_argument("--concat", default=str(ROOT / "checkpoints" / "navigation_concat.npz"))
     parser.add_argument("--logs", default=str(ROOT / "reports" / "navigation"),
                         help="folder with <encoder>_progress.csv training logs")
-    parser.add_argument("--gee-run", default=str(ROOT / "reports" / "navigation" / "seed_runs" / "gee_s0"),
-                        help="the training run --gee is the final checkpoint of: its progress.csv, validation.csv "
-                             "and run.json stand in for <logs>/gee_*; its folder needs no policy.npz (--gee is it)")
+    parser.add_argument("--gee-run", default=None,
+                        help="the training run --gee is the final checkpoint of (e.g. "
+                             "reports/navigation/seed_runs/gee_s0): its progress.csv, validation.csv and run.json "
+                             "stand in for <logs>/gee_*, and in the seed spread --gee stands in for its policy.npz; "
+                             "default none: the shipped GEE policy is a best snapshot with its logs in <logs>")
     parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs"),
                         help="folder of training runs <encoder>_s<seed>/, each with its final policy.npz, for the "
                              "seed spread ('' skips it)")
@@ -293,8 +295,8 @@ def _seed_spread_section(args, spread):
     if not spread:
         return []
     L = ["", "## Seed spread: every run's final checkpoint", "",
-         f"Each training run of the shipped recipe (`{args.seed_runs}`, folder per seed, its final `policy.npz`: "
-         "no snapshot chosen), Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
+         f"Each training run in `{_rel(pathlib.Path(args.seed_runs))}` (a folder per seed, its final `policy.npz`: "
+         "no snapshot chosen; the recipe is `reports/navigation/learner.md`'s latest round), Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
          f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "
          f"{args.zero_shot_episodes}`. Episodes of one setting are stepped together "
          "(`run_episodes_batched`), so a figure can differ by an episode from a one-at-a-time evaluation "
