@@ -33,13 +33,19 @@ OUT_IS_FILE = True                      # --out names the file to write
 HELP = "compare training recipes over seeds from their validation curves (table + plot)"
 
 
+# What each --metric column scores (the report's header and the plot's axis say it).
+METRICS = {"success_rate": "cross-corridor, Beta-mean actions",
+           "success_rate_sampled": "cross-corridor, sampled actions",
+           "demo_success_rate": "the demo's setting, Beta-mean actions"}
+
+
 def add_arguments(parser):
     parser.add_argument("recipes", nargs="+", metavar="LABEL=RUN[,RUN...]",
                         help="a recipe's label and its runs (training folders or validation CSVs)")
     parser.add_argument("--threshold", type=float, default=0.9, help="validation success to reach and hold")
     parser.add_argument("--out", default="runs/compare_runs.md", help="markdown file to write (PNG beside it)")
     parser.add_argument("--metric", default="success_rate",
-                        choices=("success_rate", "success_rate_sampled", "demo_success_rate"),
+                        choices=tuple(METRICS),
                         help="validation column to compare: cross-corridor with Beta-mean actions (default) or "
                              "sampled actions, or the demo's setting (navigation runs from round 5 on)")
     parser.add_argument("--training-at", default=None, metavar="IT,IT,...",
@@ -147,7 +153,7 @@ def table(recipes: dict, threshold: float) -> list[str]:
     return L
 
 
-def plot(recipes: dict, threshold: float, png_path) -> str:
+def plot(recipes: dict, threshold: float, png_path, metric: str = "success_rate") -> str:
     import matplotlib
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
@@ -158,7 +164,7 @@ def plot(recipes: dict, threshold: float, png_path) -> str:
                     color=f"C{k}", alpha=0.8, ms=3, label=label if j == 0 else None)
     ax.axhline(100 * threshold, color="0.5", ls="--", lw=1)
     ax.set_xlabel("agent-steps (millions)")
-    ax.set_ylabel("validation success (%)")
+    ax.set_ylabel(f"validation success (%)\n{METRICS.get(metric, metric)}")
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)   # beside, not over
@@ -186,9 +192,9 @@ def run(args) -> int:
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     png = out.with_suffix(".png")
-    plot(recipes, args.threshold, png)
-    acting = "Beta-mean actions" if args.metric == "success_rate" else "sampled actions"
-    L = [f"Validation success ({acting}, column `{args.metric}`) of each recipe's runs (plot: `{png.name}`); "
+    plot(recipes, args.threshold, png, args.metric)
+    L = [f"Validation success ({METRICS[args.metric]}, column `{args.metric}`) of each recipe's runs "
+         f"(plot: `{png.name}`); "
          f"written by `multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
     if at:
         L += ["Training statistics (success over the statistics window, curriculum level L, team return R) "

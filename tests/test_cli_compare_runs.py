@@ -93,3 +93,15 @@ def test_metric_reads_the_sampled_column_and_skips_rows_without_it(tmp_path):
     out = tmp_path / "t.md"
     assert cli.main(["compare-runs", f"x={path}", "--metric", "success_rate_sampled", "--out", str(out)]) == 0
     assert "sampled actions, column `success_rate_sampled`" in out.read_text()
+
+
+def test_the_demo_setting_metric_is_named_as_what_it_scores(tmp_path):
+    path = tmp_path / "v.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["iteration", "agent_steps", "time_s", "success_rate", "demo_success_rate"])
+        w.writeheader()
+        w.writerow({"iteration": 100, "agent_steps": 1, "time_s": 60, "success_rate": 0.1, "demo_success_rate": 0.7})
+    out = tmp_path / "t.md"
+    assert cli.main(["compare-runs", f"x={path}", "--metric", "demo_success_rate", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "the demo's setting, Beta-mean actions, column `demo_success_rate`" in text and "sampled" not in text

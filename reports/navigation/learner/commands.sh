@@ -130,3 +130,12 @@ python reports/navigation/evaluate_seeds.py runs/l15/replay_s0 runs/l15/replay_s
 multientity demo --checkpoint $L4/lin_s1/policy.npz --goals 3 --episodes 100 --no-gif --out runs/l15/d3
 multientity demo --checkpoint $L4/lin_s1/policy.npz --goals 4 --episodes 100 --no-gif --out runs/l15/d4
 multientity demo --goals 4 --episodes 100 --no-gif --out runs/l15/d4_shipped
+# the round-5 tables (validation columns of the three seeds, beside round 4):
+S=reports/navigation/seed_runs; R5=reports/navigation/learner/round5
+for m in success_rate success_rate_sampled; do
+  multientity compare-runs "replay (round 5)=$S/gee_s0,$S/gee_s1,$S/gee_s2" "linear lr (round 4)=$L4/lin_s1,$L4/lin_s2" \
+    --metric $m --training-at 400,800,1200,1600,2000 --out $R5/recipes_$m.md
+done
+multientity compare-runs "replay (round 5)=$S/gee_s0,$S/gee_s1,$S/gee_s2" --metric demo_success_rate --out $R5/recipes_demo_success_rate.md
+# the runs wrote learning_curves.png before the plot drew the demo-setting column; redrawn with:
+for s in 0 1 2; do python -c "from rl.plotting import plot_learning_curves as p; p('$S/gee_s$s/progress.csv', '$S/gee_s$s/learning_curves.png')"; done
