@@ -43,6 +43,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+import gee.layers as layers  # noqa: E402
+import rl.ppo as ppo_mod  # noqa: E402
 import sim  # noqa: E402
 from rl import PPOConfig, train  # noqa: E402
 
@@ -139,12 +141,11 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
     """CPU time of one training run split by where it is spent; prints a table. The clock is
     ``time.thread_time`` (this thread only): with more than one BLAS thread the workers' time is
     left out, so the breakdown is meant for OPENBLAS_NUM_THREADS=1 (this script's default)."""
-    import gee.layers as layers
-    import rl.ppo as ppo_mod
     clock = time.thread_time
     spent = {"sim": 0.0, "policy": 0.0, "update": 0.0, "linear": 0.0}
     flops = [0.0]
     in_update = [False]
+    widest = [(0, 0)]                        # (out, in) of the update's largest Linear weight
     originals = {}
 
     def timed(owner, name, key):
@@ -167,7 +168,10 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
         t = clock()
         y = lin_fwd(self, x)
         spent["linear"] += clock() - t
-        flops[0] += 2.0 * x.shape[0] * self.params["weight"].size
+        w = self.params["weight"]
+        flops[0] += 2.0 * x.shape[0] * w.size
+        if w.size > widest[0][0] * widest[0][1]:
+            widest[0] = w.shape
         return y
 
     def bwd(self, dout, param_grads=True, input_grad=True, input_cols=None):
@@ -210,12 +214,13 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
                 setattr(owner, name, fn)
         layers.Linear.forward, layers.Linear.backward, ppo_mod.PPO.update = lin_fwd, lin_bwd, upd
     rows = max(1, s["agent_steps"] // (iterations * cfg.num_mini_batches))        # rows of one minibatch
-    a = np.random.default_rng(0).standard_normal((rows, 188)).astype(np.float32)
-    b = np.random.default_rng(1).standard_normal((188, 128)).astype(np.float32)
+    out_dim, in_dim = widest[0]
+    a = np.random.default_rng(0).standard_normal((rows, in_dim)).astype(np.float32)
+    b = np.random.default_rng(1).standard_normal((in_dim, out_dim)).astype(np.float32)
     reps, t = 50, clock()
-    for _ in range(50):
+    for _ in range(reps):
         a @ b
-    mm = 2.0 * rows * 188 * 128 * reps / (clock() - t) / 1e9
+    mm = 2.0 * rows * in_dim * out_dim * reps / (clock() - t) / 1e9
     other = total - spent["sim"] - spent["policy"] - spent["update"]
     learner = total - spent["sim"]
     print(f"where the CPU time of {iterations} training iterations goes (thread_time, one run, "
@@ -227,7 +232,7 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
                      ("trainer and the rest (storage, GAE, reset, logs)", other)):
         print(f"  {label:<50s} {v:7.2f} s  {100 * v / total:5.1f} %")
     print(f"  Linear layers in the update: {flops[0] / 1e9:.2f} GFLOP at {flops[0] / max(spent['linear'], 1e-9) / 1e9:.1f} "
-          f"GFLOP/s; a plain float32 ({rows} x 188) @ (188 x 128) matmul here: {mm:.1f} GFLOP/s")
+          f"GFLOP/s; a plain float32 ({rows} x {in_dim}) @ ({in_dim} x {out_dim}) matmul here: {mm:.1f} GFLOP/s")
     print(f"  learner (everything but the simulation) / simulation: {learner / max(spent['sim'], 1e-9):.2f}; "
           f"training >= 0.6 x sim only needs <= {1 / 0.6 - 1:.2f}")
     return spent

@@ -31,7 +31,7 @@ import numpy as np
 
 from gee.checkpoint import write_json_atomic, write_text_atomic
 from multientity.cli import report_folder
-from multientity.evaluation import (fits_demo_setting, make_agent, run_episodes, run_episodes_batched, summarize,
+from multientity.evaluation import (DEMO_GOALS, fits_demo_setting, make_agent, run_episodes, run_episodes_batched, summarize,
                                     wilson_interval)
 from rl import load_policy
 
@@ -246,7 +246,7 @@ def _cross_corridor_section(args, cc, results):
 
 # The seed spread: each run's final checkpoint in the cross-corridor test and in the demo's setting
 # (3 robots, 5 goals, open terrain; seeds 0 + k as `multientity demo --episodes 100`).
-SPREAD_SETTINGS = (("cross-corridor test", "cross_corridor", 4, 3, None), ("demo setting", "open", 3, 5, 0))
+SPREAD_SETTINGS = (("cross-corridor test", "cross_corridor", 4, 3, None), ("demo setting", "open", 3, DEMO_GOALS, 0))
 
 
 def _seed_runs(args):
@@ -277,17 +277,15 @@ def _seed_spread(args):
             policy = load_policy(path)
             opts = {k: v for k, v in policy.spec.get("extra", {}).get("env_options", {}).items()
                     if k not in ("n_robots", "n_goals", "terrain", "curriculum_replay")}
-            for label, terrain, R, G, seed in SPREAD_SETTINGS:
-                if terrain == "open" and not fits_demo_setting(policy):
+            for label, terrain, R, G, first in SPREAD_SETTINGS:
+                if G == DEMO_GOALS and not fits_demo_setting(policy):
                     continue                      # a concatenation policy takes at most max_entities goals
-                n = args.episodes if seed is None else args.zero_shot_episodes
-                seed = args.seed if seed is None else seed
+                n, seed = (args.episodes, args.seed) if first is None else (args.zero_shot_episodes, first)
                 print(f"seed spread: {run_name}, {label} ({n} episodes)", flush=True)
                 res = run_episodes_batched(dict(opts, n_robots=R, n_goals=G, terrain=terrain, shaping=False,
                                                 record=False), policy, n, seed)
-                s = summarize(res)
                 out.setdefault(name, {}).setdefault(run_name, {})[label] = {
-                    "episodes": n, "seed": seed, "iteration": policy.spec.get("iteration"), **s}
+                    "episodes": n, "seed": seed, "iteration": policy.spec.get("iteration"), **summarize(res)}
     return out
 
 
@@ -295,8 +293,9 @@ def _seed_spread_section(args, spread):
     if not spread:
         return []
     L = ["", "## Seed spread: every run's final checkpoint", "",
-         f"Each training run in `{_rel(pathlib.Path(args.seed_runs))}` (a folder per seed, its final `policy.npz`: "
-         "no snapshot chosen; the recipe is `reports/navigation/learner.md`'s latest round), Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
+         f"Each training run in `{_rel(pathlib.Path(args.seed_runs))}` (a folder per seed, its final "
+         "`policy.npz`: no snapshot chosen; the recipe is `reports/navigation/learner.md`'s latest round), "
+         "Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
          f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "
          f"{args.zero_shot_episodes}`. Episodes of one setting are stepped together "
          "(`run_episodes_batched`), so a figure can differ by an episode from a one-at-a-time evaluation "
@@ -400,10 +399,9 @@ def _training_validation_section(args, name, rows):
         settings = json.loads(run_json.read_text()).get("settings", {})
     n = int(settings.get("validate_episodes") or 50)
     every, vseed = settings.get("validate_every") or "N", settings.get("validate_seed", 5000)
-    has = {k: k in rows[0] for k in ("success_rate_sampled", "demo_success_rate")}
 
     def cell(r, key):
-        if not has.get(key, True) or r.get(key) in ("", None):
+        if r.get(key) in ("", None):          # a column the run did not have yet
             return "—"
         p = float(r[key])
         lo, hi = wilson_interval(round(p * n), n)

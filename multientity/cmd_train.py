@@ -43,6 +43,7 @@ from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
+from sim.soccer import SHAPING_POINTS
 
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
 
@@ -77,7 +78,7 @@ def add_arguments(parser):
     parser.add_argument("--ball-shaping", type=float, default=0.0, metavar="PER_M",
                         help="soccer: scale of the potential-based robot-to-ball shaping (sim/soccer.py; "
                              "0: the paper's terms only, the default)")
-    parser.add_argument("--ball-shaping-point", choices=("ball", "behind"), default=None,
+    parser.add_argument("--ball-shaping-point", choices=SHAPING_POINTS, default=None,
                         help="soccer, with --ball-shaping: the shaping measures the nearest robot's distance to "
                              "the ball (the default) or to the point behind it as seen from the attacked goal")
     parser.add_argument("--unaware", action="store_true",
