@@ -190,34 +190,47 @@ print("GEE output", g.shape)
 
 # %%
 period, t_vanish, t_leave, t_end = 0.05, 0.3, 1.2, 1.5
-log = []                                          # (t, robot 1's neighbour ids, its mask count)
+# The hub stamps a publish somewhere inside its call and checks expiry somewhere
+# inside a fetch call, so we keep each call's start and end time (s since t0):
+# log rows are (loop t, fetch start, fetch end, robot 1's neighbour ids, mask count).
+log = []
 t0 = time.monotonic()
-left, last_publish = False, {}
+left, last_publish = False, {}                    # robot id -> (call start, call end) of its last publish
 while (t := time.monotonic() - t0) < t_end:
     active = [1] if left else [1, 2] if t >= t_vanish else [1, 2, 3]
     for rid in active:
         world_states[rid][0] += world_states[rid][3] * period     # move a little
+        p_start = time.monotonic() - t0
         robots[rid].publish(world_states[rid])
-        last_publish[rid] = time.monotonic() - t0
+        last_publish[rid] = (p_start, time.monotonic() - t0)
     if t >= t_leave and not left:
         robots[2].close()                         # clean leave
         left = True
+    f_start = time.monotonic() - t0
     x, mask, ids = neighbours_to_entities(world_states[1], robots[1].fetch(), K)
-    log.append((t, ids, int(mask.sum())))
+    log.append((t, f_start, time.monotonic() - t0, ids, int(mask.sum())))
     time.sleep(max(0.0, period - (time.monotonic() - t0 - t)))
 
 previous = None
-for t, ids, n in log:
+for t, _, _, ids, n in log:
     if ids != previous:
         print(f"t = {t:5.2f} s  robot 1 sees {ids}  (mask has {n} True)")
         previous = ids
-t_gone = next(t for t, ids, _ in log if t > t_vanish and 3 not in ids)
-print(f"robot 3 last published at {last_publish[3]:.2f} s and was gone from robot 1's set "
-      f"{t_gone - last_publish[3]:.2f} s later (hub time-out {server.timeout_s} s, loop period {period} s)")
-check("hub: robot 1 ends up alone", 3 not in log[-1][1] and 2 not in log[-1][1] and log[-1][2] == 0,
-      f"it sees {log[-1][1]}")
-check("hub: robot 3 expires after the time-out", server.timeout_s - 0.01 <= t_gone - last_publish[3]
-      <= server.timeout_s + 0.2, f"{t_gone - last_publish[3]:.2f} s after its last publish")
+gone = next(i for i, row in enumerate(log) if row[0] > t_vanish and 3 not in row[3])
+p_start, p_end = last_publish[3]
+print(f"robot 3 last published at {p_end:.2f} s and was gone from robot 1's set "
+      f"{log[gone][2] - p_end:.2f} s later (hub time-out {server.timeout_s} s, loop period {period} s)")
+check("hub: robot 1 ends up alone", 3 not in log[-1][3] and 2 not in log[-1][3] and log[-1][4] == 0,
+      f"it sees {log[-1][3]}")
+# Exact bounds, whatever the machine's load: the fetch that no longer saw robot 3
+# ended more than timeout_s after its last publish began, and the fetch before it,
+# which still saw robot 3, began at most timeout_s after that publish ended.
+check("hub: robot 3 is not dropped before the time-out", log[gone][2] - p_start > server.timeout_s,
+      f"gone from a fetch that ended {log[gone][2] - p_start:.3f} s after its last publish began")
+check("hub: robot 3 is dropped once the time-out has passed",
+      3 in log[gone - 1][3] and log[gone - 1][1] - p_end <= server.timeout_s,
+      f"the fetch before began {log[gone - 1][1] - p_end:.3f} s after its last publish ended "
+      f"and saw {log[gone - 1][3]}")
 
 # %% [markdown]
 # Robot 1 is alone now: its neighbour mask is all False, which the GEE
