@@ -7,17 +7,22 @@ study: an aware 3-vs-3 team beats a neighbour-unaware one in 86.4 % of matches).
 
 With ``--aware`` (default ``checkpoints/soccer_gee.npz``) and ``--unaware``
 (``checkpoints/soccer_unaware.npz``), 3 robots against 3, Beta-mean actions on both sides,
-it plays ``--matches`` (200) matches of each pairing:
+it plays ``--matches`` (500) matches of each pairing:
 
 - aware vs unaware, with the aware policy as the learning team and the unaware one as the
   opponents, and the mirror (unaware as the team, aware as the opponents) on the same seeds:
-  the aware team's wins, draws and losses over both, with a Wilson 95 % interval of its win rate;
+  the aware team's wins, draws and losses over both (1,000 matches by default), with Wilson 95 %
+  intervals of its win rate over all matches and over the decided ones (wins / (wins + losses));
 - each policy against the scripted bot (``sim/soccer_bot.py``) and against robots that stand
   still: the fixed yardsticks of training.
 
 Match k of a pairing is env k of a VecEnv seeded ``--seed`` (kick-off ball velocity and which side
 the team defends drawn per match), the same k for every pairing. One aware-vs-unaware match is
-rendered as a GIF. Nothing is written before the options and both checkpoints have been checked.
+rendered as a GIF, and up to ``--event-matches`` (30) further single matches (seeds 10000 + k) are
+searched for a pass and a rebound off an opponent by the aware team, and for the unaware team running
+into itself (:mod:`multientity.soccer_events`); each found moment becomes a 6 s GIF. A hand-written
+``soccer_observations.md`` beside the report (what each GIF shows, written from the frames) is
+appended to it. Nothing is written before the options and both checkpoints have been checked.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import sim
 from gee.checkpoint import write_json_atomic, write_text_atomic
 from multientity.cli import report_folder
 from multientity.evaluation import wilson_interval
+from multientity.soccer_events import find_collisions, find_passes, find_rebounds, record_match, render_window
 from rl import evaluate, load_policy
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -43,9 +49,11 @@ DEFAULTS = {"aware": ROOT / "checkpoints" / "soccer_gee.npz", "unaware": ROOT / 
 def add_arguments(parser):
     parser.add_argument("--aware", default=str(DEFAULTS["aware"]), help="aware policy (default %(default)s)")
     parser.add_argument("--unaware", default=str(DEFAULTS["unaware"]), help="unaware policy (default %(default)s)")
-    parser.add_argument("--matches", type=int, default=200, help="matches per pairing (default 200)")
+    parser.add_argument("--matches", type=int, default=500, help="matches per pairing (default 500)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the matches' VecEnv (default 0)")
-    parser.add_argument("--no-gif", action="store_true", help="skip the GIF of one aware-vs-unaware match")
+    parser.add_argument("--no-gif", action="store_true", help="skip the GIFs (the match and the events)")
+    parser.add_argument("--event-matches", type=int, default=30,
+                        help="single matches searched for each event GIF (default 30; 0 skips the search)")
     parser.add_argument("--out", default=None, help="report folder (default runs/reproduce_soccer)")
     parser.add_argument("--update-reports", action="store_true", help="write reports/soccer.md and reports/soccer/")
 
@@ -85,19 +93,95 @@ def tally(outcomes):
     n = len(outcomes)
     out = {o: sum(x == o for x in outcomes) for o in ("win", "draw", "loss")}
     lo, hi = wilson_interval(out["win"], n)
-    return dict(out, matches=n, win_rate=out["win"] / n, win_ci95=[lo, hi])
+    decided = out["win"] + out["loss"]
+    dlo, dhi = wilson_interval(out["win"], decided) if decided else (float("nan"), float("nan"))
+    return dict(out, matches=n, win_rate=out["win"] / n, win_ci95=[lo, hi], decided=decided,
+                decided_win_rate=out["win"] / decided if decided else float("nan"), decided_win_ci95=[dlo, dhi])
 
 
 def _row(label, t):
     lo, hi = t["win_ci95"]
     return (f"| {label} | {t['matches']} | {t['win']} ({t['win'] / t['matches']:.1%}) | "
             f"{t['draw']} ({t['draw'] / t['matches']:.1%}) | {t['loss']} ({t['loss'] / t['matches']:.1%}) | "
-            f"{100 * lo:.1f}-{100 * hi:.1f} % |")
+            f"{100 * lo:.1f}-{100 * hi:.1f} % | {_decided_cell(t)} |")
+
+
+def _decided_cell(t):
+    if not t["decided"]:
+        return "no match decided"
+    lo, hi = t["decided_win_ci95"]
+    return f"{t['decided_win_rate']:.1%} of {t['decided']} ({100 * lo:.1f}-{100 * hi:.1f} %)"
+
+
+def _decided(t):
+    if not t["decided"]:
+        return "No match was decided."
+    lo, hi = t["decided_win_ci95"]
+    return (f"Of the {t['decided']} decided matches (a goal before the time limit) the aware team won "
+            f"**{t['decided_win_rate']:.1%}** ({100 * lo:.1f}-{100 * hi:.1f} %; target 80 %).")
+
+
+EVENTS = (  # (name, who plays as the learning team, detector, what the GIF shows)
+    ("pass", "aware", find_passes, "the aware team passes: the ball goes from one robot to a teammate"),
+    ("rebound", "aware", find_rebounds, "the ball, played by the aware team, bounces back off an opponent"),
+    ("collision", "unaware", find_collisions, "two robots of the unaware team run into each other"),
+)
+EVENT_SEED = 10000
+
+
+def find_events(aware, unaware, n_matches, folder):
+    """Search single aware-vs-unaware matches (seeds EVENT_SEED + k, k < n_matches) for each of EVENTS;
+    write a 6 s GIF around the first one found. Returns one dict per event (found or not)."""
+    teams = {"aware": (aware, unaware), "unaware": (unaware, aware)}
+    traces, found = {}, []
+    for name, side, detect, text in EVENTS:
+        team, opp = teams[side]
+        kw = dict(n_robots=3, n_opponents=3, opponent=opp[0], opponent_observe_teammates=opp[1][0],
+                  opponent_observe_opponents=opp[1][1], **_flags(team[1]))
+        row = {"event": name, "team": side, "shows": text, "searched": n_matches, "found": False}
+        for k in range(n_matches):
+            seed = EVENT_SEED + k
+            if (side, seed) not in traces:
+                traces[(side, seed)] = record_match(team[0], seed, kw)
+            env, trace = traces[(side, seed)]
+            hits = detect(trace)
+            if hits:
+                hit = hits[0]
+                t = hit.get("t_receive", hit.get("t_touch", hit.get("t")))
+                path = render_window(env, folder / f"{name}.gif", t,
+                                     title=f"{name}: {side} team (blue), seed {seed}")
+                row.update(found=True, seed=seed, time_s=round(t * env.dt, 1), detail=_jsonable(hit),
+                           gif=path.name, matches_searched=k + 1)
+                break
+        found.append(row)
+        print(f"event {name}: " + (f"seed {row['seed']} at {row['time_s']} s" if row["found"]
+                                   else f"not found in {n_matches} matches"), flush=True)
+    return found
+
+
+def _jsonable(d):
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+def _event_lines(events, n_matches):
+    L = ["", "## Moments", "",
+         f"Each GIF shows 3 s before and after the first such moment found in single matches seeded "
+         f"{EVENT_SEED} + k (at most {n_matches}; `multientity/soccer_events.py` says how each is detected); "
+         "the team named plays blue."]
+    for e in events:
+        if e["found"]:
+            L += ["", f"- **{e['event']}** ({e['shows']}): match seed {e['seed']}, t = {e['time_s']} s, "
+                      f"{e['detail']} — ![{e['event']}](soccer/{e['gif']})"]
+        else:
+            L += ["", f"- **{e['event']}** ({e['shows']}): not found in {e['searched']} matches."]
+    return L
 
 
 def run(args) -> int:
     if args.matches < 1:
         raise ValueError(f"--matches must be >= 1, got {args.matches}")
+    if args.event_matches < 0:
+        raise ValueError(f"--event-matches must be >= 0, got {args.event_matches}")
     aware = load_soccer_policy(args.aware, "aware")
     unaware = load_soccer_policy(args.unaware, "unaware")
     out = pathlib.Path(report_folder(args, "runs/reproduce_soccer", ROOT / "reports"))
@@ -120,8 +204,10 @@ def run(args) -> int:
         while not env.done:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]
         gif = env.render(out / "soccer" / "aware_vs_unaware.gif")
+    events = find_events(aware, unaware, args.event_matches, out / "soccer") if not args.no_gif else []
     summary = {"aware": str(args.aware), "unaware": str(args.unaware), "matches": args.matches, "seed": args.seed,
                "aware_vs_unaware_both_roles": both, "pairings": tallies, "paper_aware_win_rate": PAPER_AWARE_WIN,
+               "events": events,
                "seconds": time.perf_counter() - t0}
     write_json_atomic(out / "soccer" / "results.json", summary)
     lo, hi = both["win_ci95"]
@@ -130,7 +216,7 @@ def run(args) -> int:
         "# Soccer: the neighbour-awareness study",
         "",
         "Generated by `multientity reproduce soccer"
-        + (f" --matches {args.matches}" if args.matches != 200 else "") + "` from "
+        + (f" --matches {args.matches}" if args.matches != 500 else "") + "` from "
         f"`{pathlib.Path(args.aware).name}` (aware) and `{pathlib.Path(args.unaware).name}` (unaware); "
         "3 robots against 3, Beta-mean actions on both sides, match k of every pairing from the same seed.",
         "",
@@ -140,10 +226,11 @@ def run(args) -> int:
         f"opponents on the same seeds), the aware team won **{both['win_rate']:.1%}** "
         f"(95 % interval {100 * lo:.1f}-{100 * hi:.1f} %), drew {both['draw'] / both['matches']:.1%} and lost "
         f"{both['loss'] / both['matches']:.1%}. The paper reports {PAPER_AWARE_WIN:.1%}, which lies {verdict} "
-        "that interval.",
+        "that interval. " + _decided(both),
         "",
-        "| team vs opponents | matches | team wins | draws | team losses | win rate 95 % |",
-        "|---|---|---|---|---|---|",
+        "| team vs opponents | matches | team wins | draws | team losses | win rate 95 % | "
+        "decided matches: win rate (95 %) |",
+        "|---|---|---|---|---|---|---|",
         _row("aware vs unaware", tallies["aware_vs_unaware"]),
         _row("unaware vs aware", tallies["unaware_vs_aware"]),
         _row("aware vs the bot", tallies["aware_vs_bot"]),
@@ -155,6 +242,10 @@ def run(args) -> int:
     ]
     if gif is not None:
         lines += ["", f"![aware (blue) against unaware (purple)](soccer/{pathlib.Path(gif).name})"]
+    lines += _event_lines(events, args.event_matches) if not args.no_gif else []
+    notes = out / "soccer_observations.md"
+    if notes.is_file():
+        lines += ["", notes.read_text().strip()]
     write_text_atomic(out / "soccer.md", "\n".join(lines) + "\n")
     print(f"report: {out / 'soccer.md'}")
     return 0

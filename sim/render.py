@@ -105,7 +105,8 @@ def _legend(ax, n_robots, goals, marks):
 
 
 def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=None, title=None,
-             max_frames=90, dpi=80, trail_s=3.0, marks=None, colours=None, goal_radius=0.5, goal_colours=None):
+             max_frames=90, dpi=80, trail_s=3.0, marks=None, colours=None, goal_radius=0.5, goal_colours=None,
+             t0_s=0.0):
     """Animate snapshots (list of :meth:`sim.world.World.snapshot` dicts, ``fps`` per second of sim time) into a GIF.
 
     ``reached_seq`` is a list (one per snapshot) of (G,) bool; ``extent`` =
@@ -118,7 +119,8 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
     ``goal_colours`` as in :func:`draw`); ``marks="packing"`` the site
     (``goals[0]``, radius ``goal_radius`` m) as a green disk and the boxes
     inside it (centre within ``goal_radius``) counted in the title. At most ``max_frames`` frames
-    (evenly subsampled, played in real time). Written atomically (temp file + os.replace). Returns the path.
+    (evenly subsampled, played in real time); the clock starts at ``t0_s`` s (a window of a longer
+    recording). Written atomically (temp file + os.replace). Returns the path.
     """
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
@@ -160,7 +162,7 @@ def save_gif(world, snaps, path, goals=None, reached_seq=None, fps=10, extent=No
         elif goals is not None and marks != "soccer":
             n = int(np.sum(reached)) if reached is not None else 0
             head += f"goals {n}/{len(goals)}   "
-        ax.set_title(f"{head}t = {k / fps:.1f} s")
+        ax.set_title(f"{head}t = {t0_s + k / fps:.1f} s")
         ax.set_xlim(extent[0], extent[2])
         ax.set_ylim(extent[1], extent[3])
         ax.set_xlabel("x (m)")
