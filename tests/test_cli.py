@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from multientity import cli
+from rl import load_policy
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -348,7 +349,8 @@ def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_che
     a, b = spread["gee"]["gee_s1"], spread["gee"]["gee_s2"]
     assert a == b and a["demo setting"]["goals_reached_fraction"] > 0
     text = "\n".join(cmd_reproduce._seed_spread_section(args, spread))
-    assert "| gee | gee_s1 | 400 |" in text and "| gee | demo setting | 3 |" in text
+    shipped_iteration = load_policy(ROOT / "checkpoints" / "navigation_gee.npz").spec["iteration"]
+    assert f"| gee | gee_s1 | {shipped_iteration} |" in text and "| gee | demo setting | 3 |" in text
     assert "| concat | concat_s0 |" in text and "— | — |" in text and "| concat | demo setting |" not in text
     text = "\n".join(cmd_reproduce._curve_sections(args))
     assert "### Validation during training (gee)" in text

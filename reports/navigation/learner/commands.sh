@@ -31,7 +31,7 @@ multientity compare-runs \
   "table's reward, terminal time-outs=reports/navigation/learner/paperterm_s1" \
   "table's reward + obs. normalisation + reward scaling=reports/navigation/learner/normscale_s1" \
   "all four (potential, terminal, normalisation, scaling)=reports/navigation/learner/gee_fixed_s0,reports/navigation/learner/gee_fixed_s1" \
-  "before this change: seed 0 (code of 01de6db)=reports/navigation/gee_validation.csv" \
+  "before this change: seed 0 (code of 01de6db)=reports/navigation/snapshot_400/gee_validation.csv" \
   --out reports/navigation/learner/recipes.md
 
 # ---- second round: today's recipe to 5 M agent-steps, and the offset reward ----
@@ -129,7 +129,7 @@ python reports/navigation/evaluate_seeds.py runs/l15/replay_s0 runs/l15/replay_s
 # round 4's final policies on open terrain with 3 robots and 3 or 4 goals (the forgetting):
 multientity demo --checkpoint $L4/lin_s1/policy.npz --goals 3 --episodes 100 --no-gif --out runs/l15/d3
 multientity demo --checkpoint $L4/lin_s1/policy.npz --goals 4 --episodes 100 --no-gif --out runs/l15/d4
-multientity demo --goals 4 --episodes 100 --no-gif --out runs/l15/d4_shipped
+multientity demo --checkpoint reports/navigation/snapshot_400/policy.npz --goals 4 --episodes 100 --no-gif --out runs/l15/d4_shipped
 # the round-5 tables (validation columns of the three seeds, beside round 4):
 S=reports/navigation/seed_runs; R5=reports/navigation/learner/round5
 for m in success_rate success_rate_sampled; do
