@@ -25,12 +25,18 @@ The per-entity MLP runs as one matmul over the rows of the real entities:
 all ``B*K`` rows when every slot is real, otherwise only the masked-in ones
 (gathered entity-major; padding rows are never computed and get exactly zero
 gradient; ``tests/test_gee_live_rows.py`` checks this against the dense
-computation on every slot). On this kind of machine (OpenBLAS, checked by
-``tests/test_gee_invariance.py``) a row's result does not depend on its
-position for a fixed row count, so permuting entities permutes the rows
-exactly: outputs and input gradients are *bit for bit* the same (the max
-itself is exact). Parameter gradients agree only to rounding (a few ulps,
-tested at 1e-12 relative): they sum over entities in a different order.
+computation on every slot). Whether permuting entities changes nothing bit
+for bit depends on the BLAS: the max itself is exact, so outputs and input
+gradients are bit-identical exactly when a matmul row's result does not
+depend on the row's position among the rows. OpenBLAS on this machine keeps
+that for large row counts such as the 4,096 rows of
+``tests/test_gee_invariance.py``, but not for every small one: with 3-39
+rows of 9 features, float32 and float64 rows at some positions go through
+another kernel and round differently (measured 2026-12-21; notebook 04 saw
+a 2.7e-7 change of a float32 action with 12 rows). Below that rounding the
+GEE is invariant; the concatenation encoder's change is of order 0.1.
+Parameter gradients agree only to rounding (a few ulps, tested at 1e-12
+relative): they sum over entities in a different order.
 Masked padding added to a batch leaves the rows that are computed unchanged.
 """
 

@@ -72,13 +72,15 @@ def check(name, ok, detail=""):
 #
 # ```
 # multientity train navigation --encoder gee    --terrain curriculum --shaping-metric geodesic \
-#     --shaping-target matching --iterations 400 --seed 0
+#     --shaping-target matching --iterations 2000 --schedule linear --learning-rate 3e-4 \
+#     --curriculum-replay --validate-every 100 --seed 0
 # multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic \
 #     --shaping-target matching --iterations 1300 --seed 0
 # ```
 #
-# (each the checkpoint of a longer run with the best success on validation
-# episodes; `reports/navigation.md` says how it was chosen).
+# (the GEE policy is that run's final checkpoint; the concatenation policy
+# the checkpoint of a longer run with the best success on validation
+# episodes; `reports/navigation.md` says how each was chosen).
 #
 # Here: open terrain, a budget of seconds (minutes outside CI).
 
@@ -127,14 +129,19 @@ import csv
 
 import matplotlib.pyplot as plt
 
+# The training logs shipped beside the reports: the GEE policy is the final
+# checkpoint of seed 0's run (its folder holds that run's logs), the
+# concatenation policy a snapshot of an earlier long run.
+LOGS = {"gee": ROOT / "reports" / "navigation" / "seed_runs" / "gee_s0" / "progress.csv",
+        "concat": ROOT / "reports" / "navigation" / "concat_progress.csv"}
 fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
-for name in ("gee", "concat"):
-    log = ROOT / "reports" / "navigation" / f"{name}_progress.csv"
+for name, log in LOGS.items():
     with open(log, newline="") as f:
         rows = list(csv.DictReader(f))
     t = np.array([float(r["time_s"]) for r in rows]) / 60
-    ax[0].plot(t, [float(r["success_rate"]) for r in rows], label=name)
-    ax[1].plot(t, [float(r["return_mean"]) for r in rows], label=name)
+    # rows before the first finished episode have empty statistics
+    ax[0].plot(t, [float(r["success_rate"] or "nan") for r in rows], label=name)
+    ax[1].plot(t, [float(r["return_mean"] or "nan") for r in rows], label=name)
 ax[0].set(xlabel="wall time (min)", ylabel="training success (last 100 episodes)")
 ax[1].set(xlabel="wall time (min)", ylabel="team return")
 ax[0].legend()
@@ -150,7 +157,8 @@ for name, p in (("gee", gee_policy), ("concat", cat_policy)):
 # ## 3. Order matters to one of them
 #
 # The GEE pools over entities with a max, so listing the goals in another
-# order cannot change anything. The concatenation encoder puts entity k in
+# order cannot change anything (in exact arithmetic; in float32 the last bits
+# can move, see the check below). The concatenation encoder puts entity k in
 # slot k, so its output — and the action — depend on the order.
 #
 # **Exercise 1.** Write `permute_category(obs, category, perm)` that returns
@@ -200,7 +208,14 @@ def check_permutation(fn):
     c, d = cat_policy.act(obs), cat_policy.act(pobs)
     print("GEE    action change under a goal permutation:", np.abs(a - b).max())
     print("concat action change under a goal permutation:", np.abs(c - d).max())
-    check("the GEE policy must be exactly order invariant", np.array_equal(a, b))
+    # Mathematically the GEE's action cannot change. Numerically it can, in the
+    # last bits: OpenBLAS computes a row of a small matmul with a different
+    # kernel depending on where the row sits among the rows (gee/network.py,
+    # "Permutation invariance and bit-exactness"), and these float32 policies
+    # see 3 robots x 4 goals = 12 rows. A rounding-sized change is allowed;
+    # the concatenation policy's change is orders of magnitude larger.
+    check("the GEE policy must be order invariant up to float32 rounding", np.abs(a - b).max() <= 1e-5,
+          f"max change {np.abs(a - b).max():.3g}")
     check("the concatenation policy should notice the order", np.abs(c - d).max() > 1e-6)
     print("permute_category: correct")
 

@@ -2,9 +2,12 @@
 
 What is exact and what is rounding (see the note at the top of gee/network.py):
 - outputs and input gradients: bit for bit under any permutation of the
-  entities (the per-entity matmul treats rows independently on this
-  machine's BLAS for a fixed row count; test_blas_rows_are_position_independent
-  checks that premise directly, so a BLAS that breaks it fails loudly there);
+  entities at the sizes tested here (the per-entity matmul treats rows
+  independently on this machine's BLAS for these row counts;
+  test_blas_rows_are_position_independent checks that premise directly, so a
+  BLAS that breaks it fails loudly there). OpenBLAS does not keep it for
+  every small row count (gee/network.py's note): there the GEE is invariant
+  to rounding, not bit for bit;
 - added masked padding changes the row count, and with it the BLAS blocking:
   outputs and input gradients agree to a few ulps (<= 1e-12 relative), and
   the padding rows get exactly zero gradient;
