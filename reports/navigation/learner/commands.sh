@@ -139,3 +139,24 @@ done
 multientity compare-runs "replay (round 5)=$S/gee_s0,$S/gee_s1,$S/gee_s2" --metric demo_success_rate --out $R5/recipes_demo_success_rate.md
 # the runs wrote learning_curves.png before the plot drew the demo-setting column; redrawn with:
 for s in 0 1 2; do python -c "from rl.plotting import plot_learning_curves as p; p('$S/gee_s$s/progress.csv', '$S/gee_s$s/learning_curves.png')"; done
+
+# ---- sixth round (runs/s7): concatenation with round 5's recipe; one-robot open-terrain probes ----
+R6="$R5 --encoder concat"        # R5 names --encoder gee first; the later flag wins
+$R6 --seed 0 --out runs/s7/concat_s0
+$R6 --reward-form potential --seed 0 --out runs/s7/concat_pot_s0
+# one robot on open terrain, 1 / 2 / 4 goals, 300 iterations, the table's reward (p_*) and the potential form (q_*):
+P="multientity train navigation --terrain open --robots 1 --shaping-metric geodesic --shaping-target matching --iterations 300 --schedule linear --learning-rate 3e-4 --seed 0"
+for e in concat gee; do for g in 1 4; do
+  $P --encoder $e --goals $g --out runs/s7/p_${e}_g$g
+done; done
+for e in concat gee; do $P --encoder $e --goals 1 --reward-form potential --out runs/s7/q_${e}_g1; done
+$P --encoder concat --goals 4 --reward-form potential --out runs/s7/q_concat_g4
+$P --encoder concat --goals 2 --out runs/s7/p_concat_g2
+# time spent near a goal before touching it, shipped policy, 20 test episodes:
+python reports/navigation/learner/round6/linger.py --episodes 20 > reports/navigation/learner/round6/linger.txt
+# concat_s0's final checkpoint on the 200 cross-corridor test episodes (outputs in round6/):
+cp runs/s7/concat_s0/{progress.csv,validation.csv,run.json,learning_curves.png,policy.npz} reports/navigation/learner/round6/concat_s0/
+python reports/navigation/evaluate_seeds.py reports/navigation/learner/round6/concat_s0 --mean-only --settings "cross-corridor test" \
+  > reports/navigation/learner/round6/concat_s0_test.md
+# the probe table (progress.csv and run.json of each probe copied to round6/probes/<run>/):
+python reports/navigation/learner/round6/probe_table.py > reports/navigation/learner/round6/probes.md
