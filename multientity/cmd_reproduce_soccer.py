@@ -52,6 +52,8 @@ def add_arguments(parser):
     parser.add_argument("--matches", type=int, default=500, help="matches per pairing (default 500)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the matches' VecEnv (default 0)")
     parser.add_argument("--no-gif", action="store_true", help="skip the GIFs (the match and the events)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="worker processes for the pairings (default 1; the outcomes do not depend on it)")
     parser.add_argument("--event-matches", type=int, default=30,
                         help="single matches searched for each event GIF (default 30; 0 skips the search)")
     parser.add_argument("--out", default=None, help="report folder (default runs/reproduce_soccer)")
@@ -87,6 +89,29 @@ def play(team, opponent, matches, seed):
                   opponent_observe_opponents=opponent[1][1])
     venv = sim.make_vec("soccer", n_envs=matches, seed=seed, **kw)
     return [e["outcome"] for e in evaluate(policy, venv)["first_episodes"]]
+
+
+class _InProcess:
+    """The executor interface of concurrent.futures, run in this process (``--jobs 1``)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+        future = Future()
+        future.set_result(fn(*args))
+        return future
+
+
+def _pool(jobs):
+    if jobs == 1:
+        return _InProcess()
+    from concurrent.futures import ProcessPoolExecutor
+    return ProcessPoolExecutor(max_workers=jobs)
 
 
 def tally(outcomes):
@@ -180,6 +205,8 @@ def _event_lines(events, n_matches):
 def run(args) -> int:
     if args.matches < 1:
         raise ValueError(f"--matches must be >= 1, got {args.matches}")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if args.event_matches < 0:
         raise ValueError(f"--event-matches must be >= 0, got {args.event_matches}")
     aware = load_soccer_policy(args.aware, "aware")
@@ -187,11 +214,15 @@ def run(args) -> int:
     out = pathlib.Path(report_folder(args, "runs/reproduce_soccer", ROOT / "reports"))
     t0 = time.perf_counter()
     res = {}
-    for key, team, opp in (("aware_vs_unaware", aware, unaware), ("unaware_vs_aware", unaware, aware),
-                           ("aware_vs_bot", aware, "bot"), ("unaware_vs_bot", unaware, "bot"),
-                           ("aware_vs_still", aware, "still"), ("unaware_vs_still", unaware, "still")):
-        res[key] = play(team, opp, args.matches, args.seed)
-        print(f"{key}: {tally(res[key])}", flush=True)
+    pairings = (("aware_vs_unaware", aware, unaware), ("unaware_vs_aware", unaware, aware),
+                ("aware_vs_bot", aware, "bot"), ("unaware_vs_bot", unaware, "bot"),
+                ("aware_vs_still", aware, "still"), ("unaware_vs_still", unaware, "still"))
+    # Each pairing is its own seeded VecEnv, so playing them in worker processes gives the same outcomes.
+    with _pool(args.jobs) as pool:
+        futures = {key: pool.submit(play, team, opp, args.matches, args.seed) for key, team, opp in pairings}
+        for key, future in futures.items():
+            res[key] = future.result()
+            print(f"{key}: {tally(res[key])}", flush=True)
     mirrored = [{"win": "loss", "loss": "win", "draw": "draw"}[o] for o in res["unaware_vs_aware"]]
     both = tally(res["aware_vs_unaware"] + mirrored)
     tallies = {k: tally(v) for k, v in res.items()}

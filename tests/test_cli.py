@@ -294,8 +294,10 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     # the event search: one match per event, each row says whether and where it found one
     out2 = tmp_path / "rep2"
     assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", u, "--matches", "1", "--event-matches", "1",
-                     "--out", str(out2)]) == 0
-    events = json.loads((out2 / "soccer" / "results.json").read_text())["events"]
+                     "--jobs", "2", "--out", str(out2)]) == 0
+    res2 = json.loads((out2 / "soccer" / "results.json").read_text())
+    assert res2["pairings"] == res["pairings"]             # worker processes: the same seeded outcomes
+    events = res2["events"]
     assert [e["event"] for e in events] == ["pass", "rebound", "collision"]
     assert all(e["searched"] == 1 and (not e["found"] or (out2 / "soccer" / e["gif"]).is_file()) for e in events)
     assert "## Moments" in (out2 / "soccer.md").read_text() and (out2 / "soccer" / "aware_vs_unaware.gif").is_file()
@@ -303,6 +305,9 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", u, "--event-matches", "-1",
                      "--out", str(tmp_path / "z")]) == 2
     assert "--event-matches" in capsys.readouterr().err and not (tmp_path / "z").exists()
+    assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", u, "--jobs", "0",
+                     "--out", str(tmp_path / "z")]) == 2
+    assert "--jobs" in capsys.readouterr().err and not (tmp_path / "z").exists()
     assert cli.main(["reproduce", "soccer", "--aware", u, "--unaware", u, "--out", str(tmp_path / "x")]) == 2
     assert "--aware" in capsys.readouterr().err
     nav = str(ROOT / "checkpoints" / "navigation_gee.npz")
