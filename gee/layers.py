@@ -95,8 +95,12 @@ class Linear(Module):
 
     # y = x W^T + b  =>  dL/dx = dy W,  dL/dW = dy^T x,  dL/db = sum_n dy_n
     # input_grad=False skips dL/dx where nobody needs it (a first layer fed by data);
-    # input_cols (a slice) computes only those columns of dL/dx, dy W[:, cols]
-    # (the actor-critic's heads need dL/dfeatures only for the encoder features).
+    # input_cols (a slice) returns only those columns of dL/dx (the actor-critic's heads
+    # need dL/dfeatures only for the encoder features). They are cut from the full dy W,
+    # not computed as dy W[:, cols]: a narrower matmul can round differently (it did on
+    # this project's 2026-12-21 machine, by 1 ulp), and training's parameter gradients
+    # must equal the full backward's bit for bit
+    # (tests/test_gee_actor_critic.py::test_training_backward_without_input_gradients_...).
     # dL/db is computed as 1^T dy (a BLAS gemv): NumPy's dy.sum(axis=0) walks the rows
     # one by one and took ~5x as long on (1600, 16)-(4000, 64) float32 arrays here. It
     # rounds differently from the row-by-row sum, so training runs from before this
@@ -109,10 +113,12 @@ class Linear(Module):
             self.grads["bias"] += np.ones(dout.shape[0], dtype=dout.dtype) @ dout
         if not input_grad:
             return None
-        w = self.params["weight"] if input_cols is None else self.params["weight"][:, input_cols]
+        w = self.params["weight"]
         if w.shape[0] == 1:             # one output (a value head): dy W is an outer product of
-            return dout * w             # single products, the same numbers; BLAS took 3x as long here
-        return dout @ w
+            dx = dout * w               # single products, the same numbers; BLAS took 3x as long here
+        else:
+            dx = dout @ w
+        return dx if input_cols is None else dx[:, input_cols]
 
 
 @functools.lru_cache(maxsize=64)
