@@ -28,12 +28,14 @@ gradient; ``tests/test_gee_live_rows.py`` checks this against the dense
 computation on every slot). Whether permuting entities changes nothing bit
 for bit depends on the BLAS: the max itself is exact, so outputs and input
 gradients are bit-identical exactly when a matmul row's result does not
-depend on the row's position among the rows. OpenBLAS on this machine keeps
-that for large row counts such as the 4,096 rows of
-``tests/test_gee_invariance.py``, but not for every small one: with 3-39
-rows of 9 features, float32 and float64 rows at some positions go through
-another kernel and round differently (measured 2026-12-21; notebook 04 saw
-a 2.7e-7 change of a float32 action with 12 rows). Below that rounding the
+depend on the row's position among the rows. That is a property of the
+BLAS kernel, which OpenBLAS picks per CPU: earlier machines of this project
+kept it for the 4,096 rows of ``tests/test_gee_invariance.py``; the machine
+of 2026-12-21 kept it there in float64 only, and not for every small row
+count in either precision (3-39 rows of 9 features: rows at some positions go
+through another kernel and round differently; notebook 04 saw a 2.7e-7
+change of a float32 action with 12 rows). The invariance test checks bit
+equality where the premise holds and rounding-level equality everywhere. Below that rounding the
 GEE is invariant; the concatenation encoder's change is of order 0.1.
 Parameter gradients agree only to rounding (a few ulps, tested at 1e-12
 relative): they sum over entities in a different order.

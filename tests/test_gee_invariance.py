@@ -5,9 +5,10 @@ What is exact and what is rounding (see the note at the top of gee/network.py):
   entities at the sizes tested here (the per-entity matmul treats rows
   independently on this machine's BLAS for these row counts;
   test_blas_rows_are_position_independent checks that premise directly, so a
-  BLAS that breaks it fails loudly there). OpenBLAS does not keep it for
-  every small row count (gee/network.py's note): there the GEE is invariant
-  to rounding, not bit for bit;
+  BLAS that breaks it is reported there as a skip, and the exact checks
+  fall back to rounding-level ones). OpenBLAS does not keep it on every CPU
+  nor for every small row count (gee/network.py's note): there the GEE is
+  invariant to rounding, not bit for bit;
 - added masked padding changes the row count, and with it the BLAS blocking:
   outputs and input gradients agree to a few ulps (<= 1e-12 relative), and
   the padding rows get exactly zero gradient;
@@ -46,14 +47,25 @@ def upstream(rng, B, m, dtype):
             "value": rng.standard_normal(B).astype(dtype)}
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_blas_rows_are_position_independent(dtype):
+def blas_rows_are_position_independent(dtype) -> bool:
+    """The premise of bit-exact invariance at this file's sizes: a matmul row's result does not depend
+    on where the row sits (4,096 rows of 20 features), nor on how many rows follow it."""
     rng = np.random.default_rng(0)
     x = rng.standard_normal((4096, 20)).astype(dtype)
     w = rng.standard_normal((64, 20)).astype(dtype)
     perm = rng.permutation(4096)
-    np.testing.assert_array_equal((x @ w.T)[perm], x[perm] @ w.T)
-    np.testing.assert_array_equal((x @ w.T)[:1000], x[:1000] @ w.T)
+    return (np.array_equal((x @ w.T)[perm], x[perm] @ w.T)
+            and np.array_equal((x @ w.T)[:1000], x[:1000] @ w.T))
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_blas_rows_are_position_independent(dtype):
+    # Not every OpenBLAS kernel keeps this: on one machine of 2026-12-21 float32 rows rounded by
+    # position even here (float64 held). There the exact checks below become rounding-level
+    # checks, and this test says so as a skip rather than failing the suite on a BLAS property.
+    if not blas_rows_are_position_independent(dtype):
+        pytest.skip(f"this BLAS rounds {np.dtype(dtype).name} matmul rows by their position: "
+                    "permutation invariance holds to rounding here, not bit for bit (gee/network.py)")
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
@@ -71,11 +83,16 @@ def test_permuting_entities_changes_nothing(dtype):
         pobs[c] = obs[c][rows, perm]
         pobs[c + "_mask"] = obs[c + "_mask"][rows, perm]
     pout, pdinp, pgrads = run(ac, pobs, up)
-    for k in out:
-        np.testing.assert_array_equal(out[k], pout[k])
-    for c in ("neighbors", "goals"):
-        np.testing.assert_array_equal(dinp[c][rows, perm], pdinp[c])
     tol = GRAD_RTOL if dtype == np.float64 else 1e-5
+    for k in out:       # always equal to rounding; bit for bit where the BLAS premise holds
+        np.testing.assert_allclose(pout[k], out[k], rtol=tol, atol=tol * np.abs(out[k]).max())
+    for c in ("neighbors", "goals"):
+        np.testing.assert_allclose(pdinp[c], dinp[c][rows, perm], rtol=tol, atol=tol * np.abs(dinp[c]).max())
+    if blas_rows_are_position_independent(dtype):
+        for k in out:
+            np.testing.assert_array_equal(out[k], pout[k])
+        for c in ("neighbors", "goals"):
+            np.testing.assert_array_equal(dinp[c][rows, perm], pdinp[c])
     for k in grads:
         np.testing.assert_allclose(pgrads[k], grads[k], rtol=tol, atol=tol * np.abs(grads[k]).max())
 
