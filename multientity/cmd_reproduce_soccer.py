@@ -60,6 +60,14 @@ def add_arguments(parser):
     parser.add_argument("--update-reports", action="store_true", help="write reports/soccer.md and reports/soccer/")
 
 
+def _rel(path) -> str:
+    """A path relative to the checkout when inside it (as the report quotes files)."""
+    try:
+        return str(pathlib.Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def load_soccer_policy(path, role):
     policy = load_policy(path)
     extra = policy.spec.get("extra", {})
@@ -173,15 +181,29 @@ def find_events(aware, unaware, n_matches, folder):
             if hits:
                 hit = hits[0]
                 t = hit.get("t_receive", hit.get("t_touch", hit.get("t")))
-                path = render_window(env, folder / f"{name}.gif", t,
+                # a pass's GIF runs from 1 s before the release to 2 s after the reception
+                t0 = hit.get("t_release", t - int(round(3.0 / env.dt)))
+                before, after = ((t - t0) * env.dt + 1.0, 2.0) if "t_release" in hit else (3.0, 3.0)
+                path = render_window(env, folder / f"{name}.gif", t, before_s=before, after_s=after,
                                      title=f"{name}: {side} team (blue), seed {seed}")
                 row.update(found=True, seed=seed, time_s=round(t * env.dt, 1), detail=_jsonable(hit),
-                           gif=path.name, matches_searched=k + 1)
+                           gif=path.name, matches_searched=k + 1, what=_describe(name, hit, env.dt))
                 break
         found.append(row)
         print(f"event {name}: " + (f"seed {row['seed']} at {row['time_s']} s" if row["found"]
                                    else f"not found in {n_matches} matches"), flush=True)
     return found
+
+
+def _describe(name, hit, dt):
+    """One line on what the detector saw (robot indices as in the world: the blue team first)."""
+    if name == "pass":
+        return (f"robot {hit['from']} lets go at {hit['t_release'] * dt:.1f} s, teammate {hit['to']} takes the "
+                f"ball at {hit['t_receive'] * dt:.1f} s, {hit['travel_m']:.1f} m away")
+    if name == "rebound":
+        return (f"robot {hit['by']} plays the ball, it hits opponent robot {hit['off']} at {hit['t_touch'] * dt:.1f} s "
+                f"and leaves at {np.degrees(np.arccos(np.clip(hit['cos'], -1, 1))):.0f} degrees to its path")
+    return f"robots {hit['robots'][0]} and {hit['robots'][1]} touch at {hit['t'] * dt:.1f} s"
 
 
 def _jsonable(d):
@@ -190,13 +212,13 @@ def _jsonable(d):
 
 def _event_lines(events, n_matches):
     L = ["", "## Moments", "",
-         f"Each GIF shows 3 s before and after the first such moment found in single matches seeded "
-         f"{EVENT_SEED} + k (at most {n_matches}; `multientity/soccer_events.py` says how each is detected); "
-         "the team named plays blue."]
+         f"Each GIF shows the first such moment found in single matches seeded {EVENT_SEED} + k (at most "
+         f"{n_matches}; `multientity/soccer_events.py` says how each is detected): a pass from 1 s before the "
+         "release to 2 s after the reception, the others 3 s either side. The team named plays blue."]
     for e in events:
         if e["found"]:
-            L += ["", f"- **{e['event']}** ({e['shows']}): match seed {e['seed']}, t = {e['time_s']} s, "
-                      f"{e['detail']} — ![{e['event']}](soccer/{e['gif']})"]
+            L += ["", f"- **{e['event']}** ({e['shows']}): match seed {e['seed']}: {e['what']} — "
+                      f"![{e['event']}](soccer/{e['gif']})"]
         else:
             L += ["", f"- **{e['event']}** ({e['shows']}): not found in {e['searched']} matches."]
     return L
@@ -236,7 +258,7 @@ def run(args) -> int:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]
         gif = env.render(out / "soccer" / "aware_vs_unaware.gif")
     events = find_events(aware, unaware, args.event_matches, out / "soccer") if not args.no_gif else []
-    summary = {"aware": str(args.aware), "unaware": str(args.unaware), "matches": args.matches, "seed": args.seed,
+    summary = {"aware": _rel(args.aware), "unaware": _rel(args.unaware), "matches": args.matches, "seed": args.seed,
                "aware_vs_unaware_both_roles": both, "pairings": tallies, "paper_aware_win_rate": PAPER_AWARE_WIN,
                "events": events,
                "seconds": time.perf_counter() - t0}
