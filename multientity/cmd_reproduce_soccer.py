@@ -20,7 +20,8 @@ Match k of a pairing is env k of a VecEnv seeded ``--seed`` (kick-off ball veloc
 the team defends drawn per match), the same k for every pairing. One aware-vs-unaware match is
 rendered as a GIF, and up to ``--event-matches`` (30) further single matches (seeds 10000 + k) are
 searched for a pass and a rebound off an opponent by the aware team, and for the unaware team running
-into itself (:mod:`multientity.soccer_events`); each found moment becomes a 6 s GIF. A hand-written
+into itself (:mod:`multientity.soccer_events`); each found moment becomes a GIF (a pass from 1 s
+before the release to 2 s after the reception, the others 3 s either side). A hand-written
 ``soccer_observations.md`` beside the report (what each GIF shows, written from the frames) is
 appended to it. Nothing is written before the options and both checkpoints have been checked.
 """
@@ -164,7 +165,8 @@ EVENT_SEED = 10000
 
 def find_events(aware, unaware, n_matches, folder):
     """Search single aware-vs-unaware matches (seeds EVENT_SEED + k, k < n_matches) for each of EVENTS;
-    write a 6 s GIF around the first one found. Returns one dict per event (found or not)."""
+    write a GIF around the first one found (and remove an older run's GIF of an event not found, so the
+    folder never shows a moment the report does not list). Returns one dict per event (found or not)."""
     teams = {"aware": (aware, unaware), "unaware": (unaware, aware)}
     traces, found = {}, []
     for name, side, detect, text in EVENTS:
@@ -189,6 +191,8 @@ def find_events(aware, unaware, n_matches, folder):
                 row.update(found=True, seed=seed, time_s=round(t * env.dt, 1), detail=_jsonable(hit),
                            gif=path.name, matches_searched=k + 1, what=_describe(name, hit, env.dt))
                 break
+        if not row["found"]:
+            (folder / f"{name}.gif").unlink(missing_ok=True)
         found.append(row)
         print(f"event {name}: " + (f"seed {row['seed']} at {row['time_s']} s" if row["found"]
                                    else f"not found in {n_matches} matches"), flush=True)
