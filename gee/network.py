@@ -35,8 +35,9 @@ of 2026-12-21 kept it there in float64 only, and not for every small row
 count in either precision (3-39 rows of 9 features: rows at some positions go
 through another kernel and round differently; notebook 04 saw a 2.7e-7
 change of a float32 action with 12 rows). The invariance test checks bit
-equality where the premise holds and rounding-level equality everywhere. Below that rounding the
-GEE is invariant; the concatenation encoder's change is of order 0.1.
+equality where the premise holds and rounding-level equality everywhere.
+Below that rounding the GEE is invariant; the concatenation encoder's change
+is of order 0.1.
 Parameter gradients agree only to rounding (a few ulps, tested at 1e-12
 relative): they sum over entities in a different order.
 Masked padding added to a batch leaves the rows that are computed unchanged.

@@ -16,6 +16,7 @@ import argparse
 import importlib
 import importlib.util
 import os
+import pathlib
 import sys
 import tempfile
 
@@ -104,6 +105,15 @@ def report_folder(args, default: str, shipped) -> str:
     out = os.fspath(shipped) if args.update_reports else (args.out or default)
     check_writable_folder(out)
     return out
+
+
+def checkout_relative(path) -> str:
+    """``path`` relative to this checkout when inside it, as the reports quote files; else as given."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    try:
+        return str(pathlib.Path(path).resolve().relative_to(root))
+    except ValueError:
+        return str(path)
 
 
 def main(argv: list[str] | None = None) -> int:

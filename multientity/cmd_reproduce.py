@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from gee.checkpoint import write_json_atomic, write_text_atomic
-from multientity.cli import report_folder
+from multientity.cli import checkout_relative, report_folder
 from multientity.evaluation import (DEMO_GOALS, fits_demo_setting, make_agent, run_episodes, run_episodes_batched, summarize,
                                     wilson_interval)
 from rl import load_policy
@@ -120,14 +120,6 @@ def _log(args, name: str, kind: str) -> pathlib.Path:
     if run and (pathlib.Path(run) / "run.json").is_file():
         return pathlib.Path(run) / ("run.json" if kind == "run" else f"{kind}.csv")
     return pathlib.Path(args.logs) / (f"{name}_run.json" if kind == "run" else f"{name}_{kind}.csv")
-
-
-def _rel(path: pathlib.Path) -> str:
-    """A path relative to the checkout when inside it (as the report quotes files)."""
-    try:
-        return str(pathlib.Path(path).resolve().relative_to(ROOT))
-    except ValueError:
-        return str(path)
 
 
 def _num(text: str, fmt: str) -> str:
@@ -293,7 +285,7 @@ def _seed_spread_section(args, spread):
     if not spread:
         return []
     L = ["", "## Seed spread: every run's final checkpoint", "",
-         f"Each training run in `{_rel(pathlib.Path(args.seed_runs))}` (a folder per seed, its final "
+         f"Each training run in `{checkout_relative(args.seed_runs)}` (a folder per seed, its final "
          "`policy.npz`: no snapshot chosen; the recipe is `reports/navigation/learner.md`'s latest round), "
          "Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
          f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "
@@ -359,7 +351,7 @@ def _training_section(args):
                  f"{tr['agent_steps_per_s']:.0f} | {100 * tr['final_train_success']:.1f} % | {first} |")
     where = {name: _log(args, name, "run") for name in ("gee", "concat")}
     return L + ["", "Training commands and settings: " + "; ".join(
-                f"{name} `{_rel(p)}` (learning curves beside it)" for name, p in where.items())
+                f"{name} `{checkout_relative(p)}` (learning curves beside it)" for name, p in where.items())
                 + ". Reward shaping of the shipped policies: "
                 f"GEE {_shaping(args.gee)}; concatenation {_shaping(args.concat)} (`sim/navigation.py`)."]
 

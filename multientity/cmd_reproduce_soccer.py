@@ -36,7 +36,7 @@ import numpy as np
 
 import sim
 from gee.checkpoint import write_json_atomic, write_text_atomic
-from multientity.cli import report_folder
+from multientity.cli import checkout_relative, report_folder
 from multientity.evaluation import wilson_interval
 from multientity.soccer_events import find_collisions, find_passes, find_rebounds, record_match, render_window
 from rl import evaluate, load_policy
@@ -59,14 +59,6 @@ def add_arguments(parser):
                         help="single matches searched for each event GIF (default 30; 0 skips the search)")
     parser.add_argument("--out", default=None, help="report folder (default runs/reproduce_soccer)")
     parser.add_argument("--update-reports", action="store_true", help="write reports/soccer.md and reports/soccer/")
-
-
-def _rel(path) -> str:
-    """A path relative to the checkout when inside it (as the report quotes files)."""
-    try:
-        return str(pathlib.Path(path).resolve().relative_to(ROOT))
-    except ValueError:
-        return str(path)
 
 
 def load_soccer_policy(path, role):
@@ -100,27 +92,18 @@ def play(team, opponent, matches, seed):
     return [e["outcome"] for e in evaluate(policy, venv)["first_episodes"]]
 
 
-class _InProcess:
-    """The executor interface of concurrent.futures, run in this process (``--jobs 1``)."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def submit(self, fn, *args):
-        from concurrent.futures import Future
-        future = Future()
-        future.set_result(fn(*args))
-        return future
-
-
-def _pool(jobs):
+def play_all(pairings, matches, seed, jobs):
+    """``play`` for each (key, team, opponent) of ``pairings``, in this process (``jobs`` 1) or in
+    ``jobs`` worker processes; yields (key, outcomes) in the order given. Each pairing is its own
+    seeded VecEnv, so the outcomes do not depend on ``jobs``."""
+    keys, teams, opps = zip(*pairings)
+    n = len(keys)
     if jobs == 1:
-        return _InProcess()
+        yield from zip(keys, map(play, teams, opps, [matches] * n, [seed] * n))
+        return
     from concurrent.futures import ProcessPoolExecutor
-    return ProcessPoolExecutor(max_workers=jobs)
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        yield from zip(keys, pool.map(play, teams, opps, [matches] * n, [seed] * n))
 
 
 def tally(outcomes):
@@ -184,8 +167,7 @@ def find_events(aware, unaware, n_matches, folder):
                 hit = hits[0]
                 t = hit.get("t_receive", hit.get("t_touch", hit.get("t")))
                 # a pass's GIF runs from 1 s before the release to 2 s after the reception
-                t0 = hit.get("t_release", t - int(round(3.0 / env.dt)))
-                before, after = ((t - t0) * env.dt + 1.0, 2.0) if "t_release" in hit else (3.0, 3.0)
+                before, after = ((t - hit["t_release"]) * env.dt + 1.0, 2.0) if name == "pass" else (3.0, 3.0)
                 path = render_window(env, folder / f"{name}.gif", t, before_s=before, after_s=after,
                                      title=f"{name}: {side} team (blue), seed {seed}")
                 row.update(found=True, seed=seed, time_s=round(t * env.dt, 1), detail=_jsonable(hit),
@@ -243,12 +225,9 @@ def run(args) -> int:
     pairings = (("aware_vs_unaware", aware, unaware), ("unaware_vs_aware", unaware, aware),
                 ("aware_vs_bot", aware, "bot"), ("unaware_vs_bot", unaware, "bot"),
                 ("aware_vs_still", aware, "still"), ("unaware_vs_still", unaware, "still"))
-    # Each pairing is its own seeded VecEnv, so playing them in worker processes gives the same outcomes.
-    with _pool(args.jobs) as pool:
-        futures = {key: pool.submit(play, team, opp, args.matches, args.seed) for key, team, opp in pairings}
-        for key, future in futures.items():
-            res[key] = future.result()
-            print(f"{key}: {tally(res[key])}", flush=True)
+    for key, outcomes in play_all(pairings, args.matches, args.seed, args.jobs):
+        res[key] = outcomes
+        print(f"{key}: {tally(outcomes)}", flush=True)
     mirrored = [{"win": "loss", "loss": "win", "draw": "draw"}[o] for o in res["unaware_vs_aware"]]
     both = tally(res["aware_vs_unaware"] + mirrored)
     tallies = {k: tally(v) for k, v in res.items()}
@@ -262,7 +241,8 @@ def run(args) -> int:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]
         gif = env.render(out / "soccer" / "aware_vs_unaware.gif")
     events = find_events(aware, unaware, args.event_matches, out / "soccer") if not args.no_gif else []
-    summary = {"aware": _rel(args.aware), "unaware": _rel(args.unaware), "matches": args.matches, "seed": args.seed,
+    summary = {"aware": checkout_relative(args.aware), "unaware": checkout_relative(args.unaware),
+               "matches": args.matches, "seed": args.seed,
                "aware_vs_unaware_both_roles": both, "pairings": tallies, "paper_aware_win_rate": PAPER_AWARE_WIN,
                "events": events,
                "seconds": time.perf_counter() - t0}

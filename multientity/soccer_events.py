@@ -112,18 +112,7 @@ def find_collisions(trace):
 
 
 def render_window(env, path, t_centre, before_s=3.0, after_s=3.0, title=None):
-    """GIF of the recorded match ``env`` from ``before_s`` before decision ``t_centre`` to ``after_s`` after it.
-
-    The env keeps one snapshot per decision plus the start (snapshot k + 1 is the state after decision k).
-    """
-    from sim.render import SOCCER_TEAMS, save_gif
-    from sim.soccer import FIELD_HALF, GOAL_RADIUS
-    snaps = env._snaps
-    k0 = max(0, t_centre + 1 - int(round(before_s / env.dt)))
-    k1 = min(len(snaps), t_centre + 2 + int(round(after_s / env.dt)))
-    colours = [SOCCER_TEAMS[0]] * env.n_agents + [SOCCER_TEAMS[1]] * env.n_opponents
-    extent = (-FIELD_HALF[0] - 1, -FIELD_HALF[1] - 1, FIELD_HALF[0] + 1, FIELD_HALF[1] + 1)
-    return save_gif(env.world, snaps[k0:k1], path, np.stack([env.defend_goal, env.attack_goal]),
-                    fps=int(round(1 / env.dt)), extent=extent, title=title, marks="soccer", colours=colours,
-                    goal_radius=GOAL_RADIUS, goal_colours=SOCCER_TEAMS, max_frames=k1 - k0,
-                    t0_s=k0 * env.dt)
+    """GIF of the recorded match ``env`` from ``before_s`` before decision ``t_centre`` to ``after_s`` after it
+    (:meth:`sim.soccer.SoccerEnv.render` with a window; decision t ends at (t + 1) dt s of match time)."""
+    t_s = (t_centre + 1) * env.dt
+    return env.render(path, window=(t_s - before_s, t_s + after_s), title=title)

@@ -388,23 +388,35 @@ class SoccerEnv:
         return observe_batch(envs, slots, counts["teammates"], counts["opponents"])
 
     # ---- rendering ---------------------------------------------------------------
-    def render(self, path=None):
+    def render(self, path=None, window=None, title=None):
         """GIF of the recorded match at ``path`` (returns the path), or a figure of now when None.
 
         The learning team blue, the opponents purple, each goal outlined in the colour of the team that defends it.
+        ``window`` (GIF only): ``(t0_s, t1_s)``, the part of the match to show, in s of match time, every
+        decision a frame and the clock running from ``t0_s``; default the whole match, at most 90 frames.
+        ``title`` replaces the default "soccer R v O: outcome".
         """
         if self.world is None:
             raise ValueError("call reset() before render()")
         R, O = self.n_agents, self.n_opponents
         colours = [SOCCER_TEAMS[0]] * R + [SOCCER_TEAMS[1]] * O
         goals, gcol = np.stack([self.defend_goal, self.attack_goal]), SOCCER_TEAMS
-        title = f"soccer {R} v {O}" + (f": {self.outcome}" if self.outcome else "")
+        title = title or f"soccer {R} v {O}" + (f": {self.outcome}" if self.outcome else "")
         extent = (-FIELD_HALF[0] - 1, -FIELD_HALF[1] - 1, FIELD_HALF[0] + 1, FIELD_HALF[1] + 1)
         if path is not None:
             if not self._snaps:
                 raise ValueError("nothing recorded: create the env with record=True")
-            return save_gif(self.world, self._snaps, path, goals, fps=int(round(1 / self.dt)), extent=extent,
-                            title=title, marks="soccer", colours=colours, goal_radius=GOAL_RADIUS, goal_colours=gcol)
+            snaps, t0_s, frames = self._snaps, 0.0, 90
+            if window is not None:                  # snapshot k is the state after k decisions
+                k0 = max(0, int(round(window[0] / self.dt)))
+                k1 = min(len(snaps), int(round(window[1] / self.dt)) + 1)
+                if k1 <= k0:
+                    raise ValueError(f"window {window} s holds no recorded state (the match lasted "
+                                     f"{(len(snaps) - 1) * self.dt:.1f} s)")
+                snaps, t0_s, frames = snaps[k0:k1], k0 * self.dt, k1 - k0
+            return save_gif(self.world, snaps, path, goals, fps=int(round(1 / self.dt)), extent=extent,
+                            title=title, marks="soccer", colours=colours, goal_radius=GOAL_RADIUS, goal_colours=gcol,
+                            max_frames=frames, t0_s=t0_s)
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(8, 6))
         draw(self.world, ax, goals=goals, colours=colours, goal_radius=GOAL_RADIUS, goal_colours=gcol)

@@ -94,3 +94,7 @@ def test_a_recorded_match_has_consistent_arrays_and_renders_a_window(tmp_path):
     assert tr["ball_pos"].shape == tr["ball_vel"].shape == (T, 2) and tr["outcome"] == env.outcome
     path = se.render_window(env, tmp_path / "w.gif", t_centre=T // 2, before_s=0.5, after_s=0.5)
     assert path.stat().st_size > 0
+    from PIL import Image
+    assert Image.open(path).n_frames == 11                  # every decision from 0.5 s before to 0.5 s after
+    with pytest.raises(ValueError, match="holds no recorded state"):
+        env.render(tmp_path / "late.gif", window=(10.0, 11.0))
