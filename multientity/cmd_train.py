@@ -91,6 +91,19 @@ def add_arguments(parser):
                         help="self-play: iterations between two snapshots joining, at least")
     parser.add_argument("--match-window", type=int, default=SelfPlayConfig.window,
                         help="self-play: matches the win rate vs the pool is measured over")
+    parser.add_argument("--mix-bot", type=float, default=SelfPlayConfig.p_bot, metavar="P",
+                        help="self-play: probability a match is against the scripted bot instead of the pool "
+                             "(its matches never count towards a snapshot joining; default %(default)s)")
+    parser.add_argument("--mix-still", type=float, default=SelfPlayConfig.p_still, metavar="P",
+                        help="self-play: probability a match is against robots that stand still instead of the "
+                             "pool (default %(default)s)")
+    parser.add_argument("--mix-bot-strength-min", type=float, default=SelfPlayConfig.bot_strength_min,
+                        metavar="S", help="self-play, with --mix-bot: the bot's strength per match is uniform "
+                                          "in [S, --mix-bot-strength-max] (default %(default)s)")
+    parser.add_argument("--mix-bot-strength-max", type=float, default=SelfPlayConfig.bot_strength_max,
+                        metavar="S", help="self-play, with --mix-bot: the top of that range; below 1 the "
+                                          "full-strength bot, the yardstick, is never trained against "
+                                          "(default %(default)s)")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
     parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default="geodesic",
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
@@ -262,7 +275,8 @@ RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
                 "curriculum_replay", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
                 "ball_shaping_point", "pool_size", "win_threshold",
-                "snapshot_min_iterations", "match_window") + tuple(
+                "snapshot_min_iterations", "match_window", "mix_bot", "mix_still", "mix_bot_strength_min",
+                "mix_bot_strength_max") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -335,6 +349,12 @@ def run(args) -> int:
         raise ValueError("--curriculum-replay: only for navigation on the terrain curriculum (--terrain curriculum)")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
+    strengths = (args.mix_bot_strength_min, args.mix_bot_strength_max) != (SelfPlayConfig.bot_strength_min,
+                                                                           SelfPlayConfig.bot_strength_max)
+    if (args.mix_bot or args.mix_still or strengths) and not (args.task == "soccer" and args.opponent == "self-play"):
+        raise ValueError("--mix-bot, --mix-still, --mix-bot-strength-*: only for soccer with --opponent self-play")
+    if strengths and not args.mix_bot:
+        raise ValueError("--mix-bot-strength-min/-max: only with --mix-bot > 0")
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
     prepare_folder(args, out)
     if args.resume:
@@ -358,7 +378,10 @@ def run(args) -> int:
     if args.task == "soccer" and args.opponent == "self-play":
         venv = SelfPlayVecEnv(venv, SelfPlayConfig(pool_size=args.pool_size, win_threshold=args.win_threshold,
                                                    min_iterations=args.snapshot_min_iterations,
-                                                   window=args.match_window, seed=args.seed))
+                                                   window=args.match_window, seed=args.seed,
+                                                   p_bot=args.mix_bot, p_still=args.mix_still,
+                                                   bot_strength_min=args.mix_bot_strength_min,
+                                                   bot_strength_max=args.mix_bot_strength_max))
     cfg_kw = {"num_steps_per_env": args.steps_per_env}
     for f in dataclasses.fields(PPOConfig):
         if f.name != "num_steps_per_env" and getattr(args, f.name, None) is not None:

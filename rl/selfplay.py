@@ -12,6 +12,17 @@ earlier policies used against the training team". Made concrete here:
   (the window then starts afresh: the new snapshot is a new opponent);
 - **per match** (each env's episode) the opponent is the newest snapshot
   with probability ``p_latest``, else one drawn uniformly from the pool;
+- optionally, **scripted opponents in the mix**: a match is against the
+  scripted bot (:mod:`sim.soccer_bot`) with probability ``p_bot``, its
+  strength drawn uniformly from ``[bot_strength_min, bot_strength_max]`` (a
+  range below 1 keeps the full-strength bot, the yardstick, out of
+  training), or against robots
+  that stand still with probability ``p_still``, else against the pool as
+  above. These matches are not pool matches: they are logged in their own
+  columns (``mix_bot_*_rate``, ``mix_still_*_rate`` over their last
+  ``window`` matches) and never count towards a snapshot joining. With both
+  probabilities 0 (the default) the pool's RNG draws exactly what it drew
+  before the option existed;
 - opponents act **deterministically** (the Beta mean), and they live inside
   the environment (:meth:`sim.soccer.SoccerEnv.set_opponent`), so only the
   learning team's transitions reach PPO;
@@ -39,10 +50,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from gee.checkpoint import build_actor_critic
+from sim.soccer_bot import SoccerBot
 from .normalizer import ObsNormalizer
 from .policy import Policy
 
 OUTCOMES = ("win", "draw", "loss")
+SCRIPTED = ("bot", "still")                     # opponents of the mix that are not pool snapshots
 
 
 @dataclass
@@ -55,16 +68,25 @@ class SelfPlayConfig:
     min_iterations: int = 50       # iterations between two snapshots joining, at least
     window: int = 200              # matches (with >= 1 opponent) the win rate is measured over
     seed: int = 0                  # seed of the pool's RNG (opponent draws)
+    p_bot: float = 0.0             # probability a match is against the scripted bot instead of the pool
+    p_still: float = 0.0           # probability a match is against robots that stand still instead of the pool
+    bot_strength_min: float = 1.0  # the mixed-in bot's strength is drawn uniformly from [min, max] ...
+    bot_strength_max: float = 1.0  # ... (max < 1 keeps the full-strength bot, the yardstick, unseen)
 
     def __post_init__(self):
         for name in ("pool_size", "min_iterations", "window"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"SelfPlayConfig.{name} must be an integer >= 1, got {v!r}")
-        for name in ("p_latest", "win_threshold"):
+        for name in ("p_latest", "win_threshold", "p_bot", "p_still", "bot_strength_min", "bot_strength_max"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
                 raise ValueError(f"SelfPlayConfig.{name} must be in [0, 1], got {v!r}")
+        if self.bot_strength_min > self.bot_strength_max:
+            raise ValueError(f"SelfPlayConfig.bot_strength_min must be <= bot_strength_max, got "
+                             f"{self.bot_strength_min} > {self.bot_strength_max}")
+        if self.p_bot + self.p_still > 1.0:
+            raise ValueError(f"SelfPlayConfig.p_bot + p_still must be <= 1, got {self.p_bot} + {self.p_still}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValueError(f"SelfPlayConfig.seed must be an integer, got {self.seed!r}")
 
@@ -79,8 +101,10 @@ class SelfPlayVecEnv:
         self.rng = np.random.default_rng(self.cfg.seed)
         self.pool = []                                    # dicts: id, iteration, params, norm, policy
         self.next_id = 0
-        self.assigned = [None] * venv.n_envs              # pool id each env plays its current match against
+        # what each env plays its current match against: a pool id (int), "still" or ["bot", strength]
+        self.assigned = [None] * venv.n_envs
         self.window = collections.deque(maxlen=self.cfg.window)   # outcomes of the last matches vs the pool
+        self.mixed = {k: collections.deque(maxlen=self.cfg.window) for k in SCRIPTED}   # ... vs scripted ones
         self.last_join = 0                                # iteration the newest snapshot joined
         self.totals = dict.fromkeys(OUTCOMES, 0)          # matches vs the pool since the start
         self._learner = None
@@ -122,15 +146,38 @@ class SelfPlayVecEnv:
             return self.pool[-1]
         return self.pool[int(self.rng.integers(len(self.pool)))]
 
+    def draw_match(self):
+        """What one match is against: ``["bot", strength]`` with probability p_bot, ``"still"`` with
+        probability p_still, else a pool id from :meth:`draw`. With both 0 no extra number is drawn."""
+        cfg = self.cfg
+        if cfg.p_bot + cfg.p_still > 0.0:
+            u = self.rng.random()
+            if u < cfg.p_bot:
+                lo, hi = cfg.bot_strength_min, cfg.bot_strength_max
+                return ["bot", float(lo) if lo == hi else float(lo + (hi - lo) * self.rng.random())]
+            if u < cfg.p_bot + cfg.p_still:
+                return "still"
+        return self.draw()["id"]
+
     def _by_id(self, pid):
         for entry in self.pool:
             if entry["id"] == pid:
                 return entry
         return None
 
-    def _assign(self, e, entry):
-        self.assigned[e] = entry["id"]
-        self.venv.envs[e].set_opponent(entry["policy"])
+    def _assign(self, e, choice):
+        """Env ``e`` plays ``choice`` (a pool id, "still" or ["bot", strength]) from its next decision on."""
+        self.assigned[e] = choice
+        if choice == "still":
+            self.venv.envs[e].set_opponent("still")
+        elif isinstance(choice, list):
+            self.venv.envs[e].set_opponent(SoccerBot(choice[1]))
+        else:
+            self.venv.envs[e].set_opponent(self._by_id(choice)["policy"])
+
+    @staticmethod
+    def _kind(choice):
+        return choice if choice == "still" else "bot" if isinstance(choice, list) else "pool"
 
     # ---- the VecEnv protocol ------------------------------------------------------
     def reset(self):
@@ -138,25 +185,38 @@ class SelfPlayVecEnv:
         if not self.pool:
             self.snapshot(0)                              # the initial policy is the first opponent
         for e in range(self.venv.n_envs):
-            entry = self._by_id(self.assigned[e]) if self.assigned[e] is not None else None
-            self._assign(e, entry if entry is not None else self.draw())
+            kept = self.assigned[e]
+            if kept is None or (self._kind(kept) == "pool" and self._by_id(kept) is None):
+                kept = self.draw_match()
+            self._assign(e, kept)
         return self.venv.reset()
 
     def step(self, actions):
         """The batch's step; each ended match is scored against its opponent, which is then redrawn."""
         obs, rew, term, trunc, info = self.venv.step(actions)
         for ep in info["episodes"]:
+            choice = self.assigned[ep["env"]]
             if ep["n_opponents"] > 0:
-                self.window.append(ep["outcome"])
-                self.totals[ep["outcome"]] += 1
-            ep["opponent_id"] = self.assigned[ep["env"]]
-            self._assign(ep["env"], self.draw())          # from the next decision of its new match on
+                kind = self._kind(choice)
+                if kind == "pool":
+                    self.window.append(ep["outcome"])
+                    self.totals[ep["outcome"]] += 1
+                else:
+                    self.mixed[kind].append(ep["outcome"])
+            ep["opponent_id"] = choice
+            self._assign(ep["env"], self.draw_match())    # from the next decision of its new match on
         return obs, rew, term, trunc, info
 
     def rates(self) -> dict:
         """Win / draw / loss rates over the window (nan before any match against the pool)."""
-        n = len(self.window)
-        return {f"pool_{o}_rate": (sum(x == o for x in self.window) / n if n else float("nan")) for o in OUTCOMES}
+        def of(outcomes):
+            n = len(outcomes)
+            return [sum(x == o for x in outcomes) / n if n else float("nan") for o in OUTCOMES]
+        out = dict(zip((f"pool_{o}_rate" for o in OUTCOMES), of(self.window)))
+        for kind, p in (("bot", self.cfg.p_bot), ("still", self.cfg.p_still)):
+            if p > 0.0:                                   # columns only for what the mix holds
+                out.update(zip((f"mix_{kind}_{o}_rate" for o in OUTCOMES), of(self.mixed[kind])))
+        return out
 
     def after_update(self, iteration: int) -> dict:
         """The snapshot rule after iteration ``iteration``; returns the columns for progress.csv."""
@@ -179,13 +239,15 @@ class SelfPlayVecEnv:
         state = {"config": dataclasses.asdict(self.cfg), "rng": self.rng.bit_generator.state,
                  "pool": [[e["id"], e["iteration"]] for e in self.pool], "next_id": self.next_id,
                  "assigned": self.assigned, "window": list(self.window), "last_join": self.last_join,
-                 "totals": self.totals}
+                 "totals": self.totals, "mixed": {k: list(v) for k, v in self.mixed.items()}}
         return arrays, state
 
     def load_trainer_state(self, arrays, state) -> None:
         if self._learner is None:
             raise RuntimeError("attach_learner(...) must come before load_trainer_state")
-        if state["config"] != dataclasses.asdict(self.cfg):
+        # a checkpoint from before a config field existed holds that field's default
+        saved = {**dataclasses.asdict(SelfPlayConfig()), **state["config"]}
+        if saved != dataclasses.asdict(self.cfg):
             raise ValueError(f"the checkpoint's self-play config {state['config']} differs from this run's "
                              f"{dataclasses.asdict(self.cfg)}")
         if len(state["assigned"]) != self.venv.n_envs:
@@ -201,4 +263,6 @@ class SelfPlayVecEnv:
         self.next_id, self.last_join = int(state["next_id"]), int(state["last_join"])
         self.assigned = list(state["assigned"])
         self.window = collections.deque(state["window"], maxlen=self.cfg.window)
+        self.mixed = {k: collections.deque(state.get("mixed", {}).get(k, []), maxlen=self.cfg.window)
+                      for k in SCRIPTED}
         self.totals = dict(state["totals"])

@@ -373,7 +373,11 @@ def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_che
     assert "success_rate" in header and "demo_success_rate" not in header
     # flags that would be ignored are refused
     for bad, msg in ((["navigation", "--terrain", "open", "--curriculum-replay"], "--curriculum-replay"),
-                     (["soccer", "--ball-shaping-point", "behind"], "--ball-shaping-point")):
+                     (["soccer", "--ball-shaping-point", "behind"], "--ball-shaping-point"),
+                     (["navigation", "--mix-bot", "0.2"], "--mix-bot"),
+                     (["soccer", "--opponent", "bot", "--mix-still", "0.2"], "--mix-still"),
+                     (["soccer", "--mix-bot-strength-max", "0.5"], "--mix-bot-strength-min/-max: only with"),
+                     (["soccer", "--mix-bot", "0.7", "--mix-still", "0.5"], "p_bot + p_still")):
         err = _error_line(capsys, ["train"] + bad + ["--iterations", "1", "--out", str(tmp_path / "bad")])
         assert msg in err, bad
     capsys.readouterr()

@@ -109,6 +109,56 @@ def test_matches_are_scored_against_their_opponent_and_redrawn_and_zero_opponent
     assert sp.n_slots == sp.venv.n_slots                    # opponents never take learner slots
 
 
+def test_scripted_opponents_in_the_mix_are_played_and_kept_out_of_the_pool_window():
+    """p_bot / p_still send matches to the bot (strength uniform in [bot_strength_min, 1]) or to still
+    robots; their outcomes land in their own window, never in the pool's, and only they get columns."""
+    sp, _ = _attached(SelfPlayConfig(p_bot=0.5, p_still=0.5, bot_strength_min=0.25, window=50),
+                      venv=_venv(n_envs=3, n_opponents=(1, 1)))
+    sp.reset()
+    seen = {"bot": 0, "still": 0}
+    actions = np.zeros((sp.n_slots, 3))
+    for _ in range(60):
+        kinds = [e.opponent_kind for e in sp.envs]
+        for e, choice in zip(sp.envs, sp.assigned):            # the env plays what was assigned
+            if choice == "still":
+                assert e.opponent_kind == "still"
+            else:
+                assert choice[0] == "bot" and 0.25 <= choice[1] <= 1.0
+                assert e.opponent_kind == "bot" and e.opponent.strength == choice[1]
+        _, _, _, _, info = sp.step(actions)
+        for ep in info["episodes"]:
+            seen[kinds[ep["env"]]] += 1
+    assert seen["bot"] > 0 and seen["still"] > 0
+    assert len(sp.window) == 0 and sum(sp.totals.values()) == 0     # no pool match happened
+    assert len(sp.mixed["bot"]) == seen["bot"] and len(sp.mixed["still"]) == seen["still"]
+    rates = sp.rates()
+    assert np.isnan(rates["pool_win_rate"])
+    for kind in ("bot", "still"):
+        assert sum(rates[f"mix_{kind}_{o}_rate"] for o in ("win", "draw", "loss")) == pytest.approx(1.0)
+    assert not any(k.startswith("mix_") for k in _attached()[0].rates())   # no mix, no columns
+    strengths = {c[1] for c in sp.assigned if isinstance(c, list)}
+    sp.cfg.p_bot, sp.cfg.p_still, sp.cfg.bot_strength_min = 1.0, 0.0, 1.0
+    assert all(sp.draw_match() == ["bot", 1.0] for _ in range(10))
+    sp.cfg.bot_strength_min = 0.25
+    drawn = [sp.draw_match()[1] for _ in range(400)]
+    assert min(drawn) >= 0.25 and max(drawn) <= 1.0 and abs(np.mean(drawn) - 0.625) < 0.05
+    sp.cfg.bot_strength_max = 0.5                                # the full-strength bot kept out
+    drawn = [sp.draw_match()[1] for _ in range(400)]
+    assert min(drawn) >= 0.25 and max(drawn) <= 0.5
+    assert strengths                                             # the loop saw bots of drawn strength
+
+
+def test_without_a_mix_the_draws_are_those_of_the_pool_alone():
+    """p_bot = p_still = 0 draws nothing extra: the pool's RNG stream, and so every old run, is unchanged."""
+    sp, _ = _attached(SelfPlayConfig(p_latest=0.5))
+    twin, _ = _attached(SelfPlayConfig(p_latest=0.5))
+    for s in (sp, twin):
+        s.reset()
+        for it in (1, 2, 3):
+            s.snapshot(it)
+    assert [sp.draw_match() for _ in range(50)] == [twin.draw()["id"] for _ in range(50)]
+
+
 # ---- checkpoint --------------------------------------------------------------------------------
 def test_trainer_state_round_trip_restores_pool_rng_and_assignments_bit_for_bit():
     sp, ac = _attached(SelfPlayConfig(pool_size=3))
@@ -130,6 +180,13 @@ def test_trainer_state_round_trip_restores_pool_rng_and_assignments_bit_for_bit(
     assert twin.assigned == state["assigned"]
     with pytest.raises(ValueError, match="self-play config"):
         _attached(SelfPlayConfig(pool_size=4))[0].load_trainer_state(arrays, state)
+    old = dict(state, config={k: v for k, v in state["config"].items()   # written before the mix existed
+                              if k not in ("p_bot", "p_still", "bot_strength_min",
+                                                         "bot_strength_max")})
+    old.pop("mixed")
+    _attached(SelfPlayConfig(pool_size=3))[0].load_trainer_state(arrays, old)
+    with pytest.raises(ValueError, match="self-play config"):
+        _attached(SelfPlayConfig(pool_size=3, p_bot=0.2))[0].load_trainer_state(arrays, old)
     with pytest.raises(ValueError, match="envs"):
         _attached(SelfPlayConfig(pool_size=3), venv=_venv(n_envs=3))[0].load_trainer_state(arrays, state)
 
@@ -165,10 +222,39 @@ def test_the_trainer_checkpoints_the_pool_and_resumes_it(tmp_path):
 # ---- bad input -----------------------------------------------------------------------------------
 @pytest.mark.parametrize("field,value", [("pool_size", 0), ("window", 0), ("min_iterations", 1.5),
                                          ("p_latest", 1.5), ("win_threshold", -0.1), ("seed", "x"),
+                                         ("p_bot", -0.1), ("p_still", 1.2), ("bot_strength_min", 2.0),
                                          ("pool_size", True)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"SelfPlayConfig.{field}"):
         SelfPlayConfig(**{field: value})
+
+
+def test_mix_probabilities_must_sum_to_at_most_one():
+    with pytest.raises(ValueError, match="p_bot \\+ p_still"):
+        SelfPlayConfig(p_bot=0.6, p_still=0.5)
+    with pytest.raises(ValueError, match="bot_strength_min must be <= bot_strength_max"):
+        SelfPlayConfig(bot_strength_min=0.8, bot_strength_max=0.5)
+
+
+def test_mixed_assignments_survive_the_trainer_state_round_trip():
+    cfg = SelfPlayConfig(p_bot=0.4, p_still=0.3, bot_strength_min=0.5)
+    sp, _ = _attached(cfg, venv=_venv(n_envs=4))
+    sp.reset()
+    for _ in range(30):
+        sp.step(np.zeros((sp.n_slots, 3)))
+    arrays, state = sp.trainer_state()
+    import json
+    state = json.loads(json.dumps(state))                      # as the checkpoint stores it
+    twin, _ = _attached(cfg, venv=_venv(n_envs=4))
+    twin.load_trainer_state(arrays, state)
+    twin.reset()
+    assert twin.assigned == sp.assigned
+    assert {k: list(v) for k, v in twin.mixed.items()} == {k: list(v) for k, v in sp.mixed.items()}
+    for a, b in zip(sp.envs, twin.envs):
+        assert a.opponent_kind == b.opponent_kind
+        if a.opponent_kind == "bot":
+            assert a.opponent.strength == b.opponent.strength
+    assert [twin.draw_match() for _ in range(20)] == [sp.draw_match() for _ in range(20)]
 
 
 def test_refuses_other_tasks_and_a_snapshot_before_attach():
