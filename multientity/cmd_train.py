@@ -104,6 +104,9 @@ def add_arguments(parser):
                         metavar="S", help="self-play, with --mix-bot: the top of that range; below 1 the "
                                           "full-strength bot, the yardstick, is never trained against "
                                           "(default %(default)s)")
+    parser.add_argument("--init-policy", default=None, metavar="NPZ",
+                        help="start from this policy's parameters (policy.npz or checkpoint.npz of the same "
+                             "architecture, e.g. a behaviour-cloned one) instead of a fresh init; a new run only")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
     parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default="geodesic",
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
@@ -276,7 +279,7 @@ RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "
                 "curriculum_replay", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
                 "ball_shaping_point", "pool_size", "win_threshold",
                 "snapshot_min_iterations", "match_window", "mix_bot", "mix_still", "mix_bot_strength_min",
-                "mix_bot_strength_max") + tuple(
+                "mix_bot_strength_max", "init_policy") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -403,7 +406,7 @@ def run(args) -> int:
     summary = train(venv, out, iterations=args.iterations, config=config, network=network, resume=args.resume,
                     seed=args.seed, checkpoint_every=args.checkpoint_every, extra_spec=extra,
                     max_seconds=60 * args.minutes if args.minutes else None, validate=validate,
-                    validate_every=args.validate_every or 0)
+                    validate_every=args.validate_every or 0, init_policy=args.init_policy)
     if summary["budget_hit"]:
         print(f"wall-time cap of {args.minutes:g} min reached at iteration {summary['iteration']} "
               f"of {args.iterations}")

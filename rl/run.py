@@ -95,6 +95,28 @@ def read_csv(path) -> list[dict]:
         return [{k: float(v) if v != "" else float("nan") for k, v in row.items()} for row in csv.DictReader(f)]
 
 
+def init_parameters(ac, path) -> None:
+    """Overwrite ``ac``'s parameters (policy and value heads, encoders) with those of the checkpoint at
+    ``path``: fine-tuning a policy trained elsewhere (e.g. behaviour-cloned). The architecture must be
+    the same apart from its init seed; a policy trained behind observation normalisation is refused
+    (a new run starts its own statistics, which the parameters would not fit). ValueError naming the
+    difference."""
+    if not os.path.isfile(os.fspath(path)):
+        raise ValueError(f"init policy {os.fspath(path)!r} is not a file")
+    params, spec, _ = load_checkpoint(path)
+    theirs, ours = dict(_arch_in_order(spec)), dict(ac.spec())
+    theirs.pop("seed", None), ours.pop("seed", None)
+    theirs["entity_dims"], ours["entity_dims"] = list(theirs["entity_dims"].items()), list(ours["entity_dims"].items())
+    if theirs != ours:
+        diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+        raise ValueError(f"init policy {os.fspath(path)!r}: its architecture differs from this run's in {diff}")
+    if spec["config"].get("normalize_observations"):
+        raise ValueError(f"init policy {os.fspath(path)!r} was trained with observation normalisation; "
+                         "its statistics are not carried into a new run")
+    for k, v in ac.params.items():
+        v[...] = params[k]
+
+
 # ----------------------------------------------------------------------------
 # A run: what a checkpoint holds, and the loop
 # ----------------------------------------------------------------------------
@@ -141,7 +163,10 @@ class Run:
             net[k] = v
         net.setdefault("seed", int(opts.seed))
         _check_batch(config, venv)
-        run = cls(venv, out_dir, ActorCritic(**net), config, opts, extra_spec)
+        ac = ActorCritic(**net)
+        if opts.init_policy is not None:
+            init_parameters(ac, opts.init_policy)
+        run = cls(venv, out_dir, ac, config, opts, extra_spec)
         os.makedirs(run.out_dir, exist_ok=True)
         run.obs = venv.reset()
         return run

@@ -55,6 +55,7 @@ class TrainConfig:
     stop_after: int | None = None          # end after this many iterations of this call (checkpointing)
     max_seconds: float | None = None       # wall-time cap of this call (validation excluded)
     validate_every: int = 0                # iterations between validations (with ``validate``)
+    init_policy: str | None = None         # a checkpoint whose parameters start a new run (ignored on resume)
 
     def validate(self, with_validation: bool) -> "TrainConfig":
         """Raise ValueError naming the first bad field; returns self."""

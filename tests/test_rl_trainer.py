@@ -296,3 +296,42 @@ def test_linear_schedule_is_timed_by_the_run_and_survives_resume(tmp_path):
     with open(tmp_path / "r" / "progress.csv") as f:
         lrs = [float(r["learning_rate"]) for r in csv.DictReader(f)]
     assert lrs == pytest.approx([4e-3, 3e-3, 2e-3, 1e-3])
+
+
+def test_init_policy_starts_a_new_run_from_a_policys_parameters(tmp_path):
+    """init_policy copies every parameter (encoders, both heads) into the fresh network; a different
+    architecture, a normalised policy or a missing file is a clear ValueError; a resume ignores it."""
+    from rl.run import Run, init_parameters
+    from rl.trainer import TrainConfig
+    src = train(_env(), tmp_path / "src", 2, CFG, NET, seed=3, verbose=False, plot=False)["policy"]
+    theirs = load_policy(src).ac.params
+    run = Run.start(_env(), tmp_path / "ft", CFG, NET, TrainConfig(iterations=1, seed=0, init_policy=src), None)
+    fresh = gee.ActorCritic(local_dim=run.ac.local_dim, entity_dims=run.ac.config["entity_dims"],
+                            action_dim=run.ac.action_dim, seed=0, **NET)
+    for k, v in run.ac.params.items():
+        np.testing.assert_array_equal(v, theirs[k])
+        assert not np.array_equal(fresh.params[k], theirs[k]) or "bias" in k   # not what a fresh init gives
+    # the whole run: its first update starts from the policy (same seed, same data: the same run)
+    a = train(_env(), tmp_path / "a", 1, CFG, NET, seed=5, verbose=False, plot=False, init_policy=src)["ac"]
+    b = train(_env(), tmp_path / "b", 1, CFG, dict(NET, seed=99), seed=5, verbose=False, plot=False,
+              init_policy=src)["ac"]
+    for k in a.params:
+        np.testing.assert_array_equal(a.params[k], b.params[k])              # the init seed no longer matters
+    other = gee.ActorCritic(local_dim=run.ac.local_dim, entity_dims=run.ac.config["entity_dims"],
+                            action_dim=run.ac.action_dim, **dict(NET, policy_hidden=(8,)))
+    with pytest.raises(ValueError, match=r"architecture differs .*policy_hidden"):
+        init_parameters(other, src)
+    with pytest.raises(ValueError, match="is not a file"):
+        init_parameters(run.ac, tmp_path / "missing.npz")
+    normed = train(_env(), tmp_path / "n", 1, PPOConfig(num_steps_per_env=8, num_learning_epochs=1, num_mini_batches=2,
+                                                         normalize_observations=True), NET, seed=0,
+                   verbose=False, plot=False)["policy"]
+    with pytest.raises(ValueError, match="observation normalisation"):
+        init_parameters(run.ac, normed)
+    # resuming ignores it: the checkpoint's parameters continue
+    train(_env(), tmp_path / "r", 2, CFG, NET, seed=0, stop_after=1, verbose=False, plot=False)
+    resumed = train(_env(), tmp_path / "r", 2, None, None, seed=0, resume=True, verbose=False, plot=False,
+                    init_policy=src)["ac"]
+    straight = train(_env(), tmp_path / "s", 2, CFG, NET, seed=0, verbose=False, plot=False)["ac"]
+    for k in straight.params:
+        np.testing.assert_array_equal(resumed.params[k], straight.params[k])

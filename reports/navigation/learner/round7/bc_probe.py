@@ -14,7 +14,9 @@ reward, no PPO: only the function class and its fit to the expert are tested.
 
 Per round it prints and writes (``DIR/bc_probe.csv``, ``DIR/bc_probe.md``): samples so far, the
 training and held-out mean squared error of the action mean, and the student's success on the 100
-cross-corridor test episodes (seeds 1000 + k, Beta mean, batched). Training episodes use seeds
+cross-corridor test episodes (seeds 1000 + k, Beta mean, batched); each student's final network is
+saved as ``DIR/bc_<encoder>.npz``, a checkpoint ``load_policy`` and ``multientity train --init-policy``
+read (its value head untrained: the initialisation's). Training episodes use seeds
 20000 + ..., disjoint from the test's. The students have the architecture of the PPO runs
 (``gee.ActorCritic`` defaults, float32); the loss is backpropagated by hand through the Beta mean
 ``mu = alpha / (alpha + beta)``: ``dmu/dalpha = beta / (alpha + beta)^2``,
@@ -37,8 +39,8 @@ sys.path.insert(0, str(ROOT))
 import gee  # noqa: E402
 from gee.optim import Adam  # noqa: E402
 from multientity.evaluation import run_episodes_batched, summarize  # noqa: E402
-from rl import load_policy  # noqa: E402
-from rl import beta  # noqa: E402
+from rl import beta, load_policy  # noqa: E402
+from rl.policy import save_checkpoint  # noqa: E402
 
 EXPERT = ROOT / "checkpoints" / "navigation_gee.npz"
 CATEGORIES = ("neighbors", "goals")
@@ -170,6 +172,13 @@ def main():
                 w = csv.DictWriter(f, fieldnames=list(rows_out[0]))
                 w.writeheader()
                 w.writerows(rows_out)
+        spec = dict(expert.spec, architecture=student.ac.spec(), entity_order=list(student.ac.config["entity_dims"]),
+                    extra=dict(expert.spec["extra"], encoder=encoder, behaviour_cloned={
+                        "expert": "checkpoints/navigation_gee.npz", "script": "reports/navigation/learner/round7/bc_probe.py",
+                        "rounds": args.rounds, "episodes": args.episodes, "epochs": args.epochs, "seed": args.seed}))
+        for k in ("iteration", "agent_steps", "env_steps", "elapsed_s", "kind", "rl_format_version", "format", "versions"):
+            spec.pop(k, None)
+        save_checkpoint(out / f"bc_{encoder}.npz", student.ac.params, spec)
     ref = summarize(run_episodes_batched(setting, expert, args.test_episodes, seed=1000))
     lines = ["Behaviour cloning of the shipped GEE policy (`bc_probe.py`, DAgger; written by the script).", "",
              f"Expert (`checkpoints/navigation_gee.npz`) on the same {args.test_episodes} test episodes: "
