@@ -160,3 +160,19 @@ python reports/navigation/evaluate_seeds.py reports/navigation/learner/round6/co
   > reports/navigation/learner/round6/concat_s0_test.md
 # the probe table (progress.csv and run.json of each probe copied to round6/probes/<run>/):
 python reports/navigation/learner/round6/probe_table.py > reports/navigation/learner/round6/probes.md
+
+# ---- seventh round (runs/s8): GEE with the potential form on round 5's recipe; can concatenation represent
+# ---- the shipped policy (behaviour cloning), and does PPO keep or lose a good concatenation policy? ----
+R7="$R5 --reward-form potential"
+$R7 --seed 0 --out runs/s8/gee_pot_s0
+$R7 --seed 1 --out runs/s8/gee_pot_s1
+# behaviour cloning (DAgger) of checkpoints/navigation_gee.npz into a concatenation and a fresh GEE student,
+# cross-corridor test setting; writes bc_probe.md/.csv and the students bc_concat.npz, bc_gee.npz:
+python reports/navigation/learner/round7/bc_probe.py --out runs/s8/bc
+# PPO from the cloned students on the cross-corridor test setting (its value head starts untrained), and
+# concatenation from a fresh init on the same setting:
+FT="multientity train navigation --terrain cross_corridor --robots 4 --goals 3 --iterations 300 --validate-every 50 \
+    --schedule linear --learning-rate 3e-4 --seed 0"
+$FT --encoder concat --init-policy runs/s8/bc/bc_concat.npz --out runs/s8/ft_concat
+$FT --encoder gee --init-policy runs/s8/bc/bc_gee.npz --out runs/s8/ft_gee
+$FT --encoder concat --out runs/s8/scratch_concat
