@@ -176,3 +176,4 @@ FT="multientity train navigation --terrain cross_corridor --robots 4 --goals 3 -
 $FT --encoder concat --init-policy runs/s8/bc/bc_concat.npz --out runs/s8/ft_concat
 $FT --encoder gee --init-policy runs/s8/bc/bc_gee.npz --out runs/s8/ft_gee
 $FT --encoder concat --out runs/s8/scratch_concat
+$FT --encoder gee --out runs/s8/scratch_gee   # the control for scratch_concat
