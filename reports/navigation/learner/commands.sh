@@ -177,3 +177,22 @@ $FT --encoder concat --init-policy runs/s8/bc/bc_concat.npz --out runs/s8/ft_con
 $FT --encoder gee --init-policy runs/s8/bc/bc_gee.npz --out runs/s8/ft_gee
 $FT --encoder concat --out runs/s8/scratch_concat
 $FT --encoder gee --out runs/s8/scratch_gee   # the control for scratch_concat
+# concatenation seeds 1 and 2 of round 5's recipe (seed 0 ran in round 6); final checkpoints on the test:
+$R6 --seed 1 --out runs/s8/concat_s1
+$R6 --seed 2 --out runs/s8/concat_s2
+R7D=reports/navigation/learner/round7
+python reports/navigation/evaluate_seeds.py $R7D/concat_s1 $R7D/concat_s2 --mean-only --settings "cross-corridor test" > $R7D/concat_test.md
+multientity compare-runs "concatenation, round 5 recipe=reports/navigation/learner/round6/concat_s0,$R7D/concat_s1,$R7D/concat_s2" \
+  "GEE, round 5 recipe=reports/navigation/seed_runs/gee_s0,reports/navigation/seed_runs/gee_s1,reports/navigation/seed_runs/gee_s2" \
+  --training-at 400,800,1200,1600,2000 --out $R7D/concat_seeds.md
+# the potential form's final checkpoints (outputs in round7/):
+python reports/navigation/evaluate_seeds.py runs/s8/gee_pot_s0 runs/s8/gee_pot_s1 --mean-only --settings "cross-corridor test" > $R7D/cross_corridor_test.md
+for s in 0 1; do multientity demo --checkpoint runs/s8/gee_pot_s$s/policy.npz --episodes 100 --no-gif --out runs/s8/eval/demo_s$s; done
+multientity compare-runs "potential form, round 5 recipe (round 7)=$R7D/gee_pot_s0,$R7D/gee_pot_s1" \
+  "table's form, round 5 recipe=reports/navigation/seed_runs/gee_s0,reports/navigation/seed_runs/gee_s1,reports/navigation/seed_runs/gee_s2" \
+  --training-at 400,800,1200,1600,2000 --out $R7D/recipes_success_rate.md
+multientity compare-runs "potential form (round 7)=$R7D/gee_pot_s0,$R7D/gee_pot_s1" \
+  "table's form (round 5)=reports/navigation/seed_runs/gee_s0,reports/navigation/seed_runs/gee_s1,reports/navigation/seed_runs/gee_s2" \
+  --metric demo_success_rate --out $R7D/recipes_demo_success_rate.md
+multientity compare-runs "PPO from the cloned concatenation=$R7D/ft_concat" "PPO from the cloned GEE=$R7D/ft_gee" \
+  "concatenation from scratch=$R7D/scratch_concat" "GEE from scratch=$R7D/scratch_gee" --out $R7D/fixed_setting.md
