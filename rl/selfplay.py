@@ -208,7 +208,8 @@ class SelfPlayVecEnv:
         return obs, rew, term, trunc, info
 
     def rates(self) -> dict:
-        """Win / draw / loss rates over the window (nan before any match against the pool)."""
+        """Win / draw / loss rates over the pool's window (nan before any match against the pool), and
+        over each scripted opponent's window (``mix_bot_*``, ``mix_still_*``) when the mix holds it."""
         def of(outcomes):
             n = len(outcomes)
             return [sum(x == o for x in outcomes) / n if n else float("nan") for o in OUTCOMES]
