@@ -18,6 +18,7 @@ replaced (``tests/sim_reference.py``) in interleaved rounds, so it holds under l
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import sys
 import time
@@ -163,7 +164,7 @@ def main(argv=None):
     ratio = world_step_report(lambda: make_batch(True), args.rounds * 8)
     for goal in (10_000, 20_000):
         print(f"goal >= {goal:,} agent-decisions/s: {'met' if rate >= goal else 'NOT met'} "
-              f"(noisy shared machine; rerun to compare)")
+              f"(load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores: the rate moves with machine load)")
     print(f"goal world.step(5) <= 3x pymunk's space.step x5 (step_worlds of the batch): "
           f"{'met' if ratio <= 3.0 else 'NOT met'} ({ratio:.2f}x)")
     return 0

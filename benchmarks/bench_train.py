@@ -259,7 +259,7 @@ def _summary(args, sims, trains, others):
           f"(medians of {args.rounds} rounds)")
     ratio = t_med / s_med
     print(f"training / sim only: {ratio:.2f}; goal >= 0.6: {'met' if ratio >= 0.6 else 'NOT met'} "
-          "(noisy shared machine; rerun to compare)")
+          f"(load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; a ratio from one run, rounds alternating)")
     if others:
         o_med = float(np.median(others))
         print(f"training at {args.against}: {o_med:,.0f} agent-steps/s; this tree / {args.against}: "
