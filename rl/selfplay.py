@@ -13,7 +13,7 @@ earlier policies used against the training team". Made concrete here:
 - **per match** (each env's episode) the opponent is the newest snapshot
   with probability ``p_latest``, else one drawn uniformly from the pool;
 - optionally, **scripted opponents in the mix**: a match is against the
-  scripted bot (:mod:`sim.soccer_bot`) with probability ``p_bot``, its
+  scripted bot (``"bot"``, :mod:`sim.soccer_bot`) with probability ``p_bot``, its
   strength drawn uniformly from ``[bot_strength_min, bot_strength_max]`` (a
   range below 1 keeps the full-strength bot, the yardstick, out of
   training), or against robots
@@ -50,7 +50,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from gee.checkpoint import build_actor_critic
-from sim.soccer_bot import SoccerBot
 from .normalizer import ObsNormalizer
 from .policy import Policy
 
@@ -171,7 +170,7 @@ class SelfPlayVecEnv:
         if choice == "still":
             self.venv.envs[e].set_opponent("still")
         elif isinstance(choice, list):
-            self.venv.envs[e].set_opponent(SoccerBot(choice[1]))
+            self.venv.envs[e].set_opponent("bot", bot_strength=choice[1])
         else:
             self.venv.envs[e].set_opponent(self._by_id(choice)["policy"])
 

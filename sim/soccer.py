@@ -203,10 +203,14 @@ class SoccerEnv:
         self.set_opponent(opponent)
 
     # ---- opponents ---------------------------------------------------------------
-    def set_opponent(self, opponent, observe_teammates=None, observe_opponents=None):
+    def set_opponent(self, opponent, observe_teammates=None, observe_opponents=None, bot_strength=None):
         """What moves the opponents from the next decision on (:mod:`sim.soccer_opponent`); ValueError if
-        unusable. ``observe_*`` (None: unchanged) set what the opponents' observation shows."""
-        self.opponent_kind, self.opponent = resolve(opponent, self.bot_strength)
+        unusable. ``observe_*`` (None: unchanged) set what the opponents' observation shows;
+        ``bot_strength`` in [0, 1] (None: the env's ``bot_strength``) is the strength of ``"bot"``."""
+        strength = self.bot_strength if bot_strength is None else bot_strength
+        if bot_strength is not None and not (isinstance(opponent, str) and opponent == "bot"):
+            raise ValueError(f"bot_strength is for opponent='bot', got opponent {opponent!r}")
+        self.opponent_kind, self.opponent = resolve(opponent, strength)
         self.opponent_observe = tuple(mine if v is None else _flag(name, v) for name, v, mine in (
             ("observe_teammates", observe_teammates, self.opponent_observe[0]),
             ("observe_opponents", observe_opponents, self.opponent_observe[1])))

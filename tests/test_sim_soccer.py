@@ -389,6 +389,25 @@ def test_opponents_move_by_still_bot_policy_or_callable_and_never_take_agent_slo
     env.step(_zeros(env))
 
 
+def test_set_opponent_gives_the_bot_a_strength_of_its_own_and_refuses_it_for_others():
+    """bot_strength overrides the env's bot_strength for that bot only; the same bot as a SoccerBot of
+    that strength plays the same match; it is refused for opponents that are not the bot."""
+    env = soccer(n_robots=2, n_opponents=2, bot_strength=1.0)
+    env.set_opponent("bot", bot_strength=0.3)
+    assert env.opponent_kind == "bot" and env.opponent.strength == 0.3 and env.bot_strength == 1.0
+    twin = soccer(n_robots=2, n_opponents=2, opponent=SoccerBot(0.3))
+    env.reset(seed=4), twin.reset(seed=4)
+    for _ in range(10):
+        env.step(_zeros(env)), twin.step(_zeros(twin))
+    np.testing.assert_array_equal(env.world_state()["opponents"], twin.world_state()["opponents"])
+    env.set_opponent("bot")                                  # None: the env's own strength again
+    assert env.opponent.strength == 1.0
+    with pytest.raises(ValueError, match="bot_strength is for opponent='bot'"):
+        env.set_opponent("still", bot_strength=0.5)
+    with pytest.raises(ValueError, match="strength must be a number in"):
+        env.set_opponent("bot", bot_strength=1.5)
+
+
 @pytest.mark.parametrize("bad,match", [
     (lambda o: np.zeros((2, 3)), "shape"), (lambda o: np.zeros((3, 2)), "shape"), (lambda o: np.zeros(9), "shape"),
     (lambda o: np.full((3, 3), np.nan), "non-finite"), (lambda o: [[0, 0, np.inf]] * 3, "non-finite"),
