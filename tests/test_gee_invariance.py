@@ -47,13 +47,17 @@ def upstream(rng, B, m, dtype):
             "value": rng.standard_normal(B).astype(dtype)}
 
 
+def _rows(dtype):
+    """4,096 matmul rows of 20 features, a (64, 20) weight and a permutation of the rows."""
+    rng = np.random.default_rng(0)
+    return (rng.standard_normal((4096, 20)).astype(dtype), rng.standard_normal((64, 20)).astype(dtype),
+            rng.permutation(4096))
+
+
 def blas_rows_are_position_independent(dtype) -> bool:
     """The premise of bit-exact invariance at this file's sizes: a matmul row's result does not depend
     on where the row sits (4,096 rows of 20 features), nor on how many rows follow it."""
-    rng = np.random.default_rng(0)
-    x = rng.standard_normal((4096, 20)).astype(dtype)
-    w = rng.standard_normal((64, 20)).astype(dtype)
-    perm = rng.permutation(4096)
+    x, w, perm = _rows(dtype)
     return (np.array_equal((x @ w.T)[perm], x[perm] @ w.T)
             and np.array_equal((x @ w.T)[:1000], x[:1000] @ w.T))
 
@@ -63,6 +67,9 @@ def test_blas_rows_are_position_independent(dtype):
     # Not every OpenBLAS kernel keeps this: on one machine of 2026-12-21 float32 rows rounded by
     # position even here (float64 held). There the exact checks below become rounding-level
     # checks, and this test says so as a skip rather than failing the suite on a BLAS property.
+    x, w, perm = _rows(dtype)                       # whatever the kernel, rows agree to rounding
+    tol = 1e-12 if dtype == np.float64 else 1e-5
+    np.testing.assert_allclose(x[perm] @ w.T, (x @ w.T)[perm], rtol=tol, atol=tol)
     if not blas_rows_are_position_independent(dtype):
         pytest.skip(f"this BLAS rounds {np.dtype(dtype).name} matmul rows by their position: "
                     "permutation invariance holds to rounding here, not bit for bit (gee/network.py)")
