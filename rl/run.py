@@ -104,9 +104,9 @@ def init_parameters(ac, path) -> None:
     if not os.path.isfile(os.fspath(path)):
         raise ValueError(f"init policy {os.fspath(path)!r} is not a file")
     params, spec, _ = load_checkpoint(path)
-    theirs, ours = dict(_arch_in_order(spec)), dict(ac.spec())
-    theirs.pop("seed", None), ours.pop("seed", None)
-    theirs["entity_dims"], ours["entity_dims"] = list(theirs["entity_dims"].items()), list(ours["entity_dims"].items())
+    def comparable(arch):       # the init seed may differ; the categories' order may not
+        return dict(arch, seed=None, entity_dims=list(arch["entity_dims"].items()))
+    theirs, ours = comparable(_arch_in_order(spec)), comparable(ac.spec())
     if theirs != ours:
         diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
         raise ValueError(f"init policy {os.fspath(path)!r}: its architecture differs from this run's in {diff}")

@@ -196,3 +196,7 @@ multientity compare-runs "potential form (round 7)=$R7D/gee_pot_s0,$R7D/gee_pot_
   --metric demo_success_rate --out $R7D/recipes_demo_success_rate.md
 multientity compare-runs "PPO from the cloned concatenation=$R7D/ft_concat" "PPO from the cloned GEE=$R7D/ft_gee" \
   "concatenation from scratch=$R7D/scratch_concat" "GEE from scratch=$R7D/scratch_gee" --out $R7D/fixed_setting.md
+# curriculum levels, validation goal fractions and demo-setting validation quoted in learner.md:
+python reports/navigation/learner/round7/levels.py > reports/navigation/learner/round7/levels.txt
+# the soccer mix probe's training figures (docs/soccer.md):
+python reports/soccer/probes/summary.py > reports/soccer/probes/summary.txt

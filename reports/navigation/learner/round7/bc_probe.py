@@ -39,48 +39,43 @@ sys.path.insert(0, str(ROOT))
 import gee  # noqa: E402
 from gee.optim import Adam  # noqa: E402
 from multientity.evaluation import run_episodes_batched, summarize  # noqa: E402
-from rl import beta, load_policy  # noqa: E402
+from rl import Policy, beta, load_policy  # noqa: E402
 from rl.policy import save_checkpoint  # noqa: E402
 
 EXPERT = ROOT / "checkpoints" / "navigation_gee.npz"
 CATEGORIES = ("neighbors", "goals")
 
 
+def beta_mean(ac, obs):
+    """Beta parameters and mean of ``ac`` on ``obs``: alpha, beta, mu, each (B, 3) float64, mu in the
+    unit box (the action before scaling to the bounds). No value head."""
+    out = ac.forward(obs, with_value=False)
+    a, b = out["alpha"].astype(np.float64), out["beta"].astype(np.float64)
+    return a, b, beta.mean(a, b)
+
+
 class Recorder:
-    """An agent for ``run_episodes_batched``: acts with ``driver``, stores every live agent's observation
-    with the expert's Beta-mean action (unit box) as its label."""
+    """An agent for ``run_episodes_batched``: acts with ``driver`` (a Policy), stores every live agent's
+    observation (``local (A, L)``, each category ``(A, K_c, d_c)`` and its mask ``(A, K_c)``) with the
+    expert's Beta-mean action in the unit box ``(A, 3)`` as its label."""
 
     def __init__(self, driver, expert):
         self.driver, self.expert, self.rows = driver, expert, []
 
     def act(self, obs, deterministic=True):
         live = np.asarray(obs["agent_mask"], bool)
-        out = self.expert.ac.forward(self.expert.network_input(obs), with_value=False)
-        label = beta.mean(out["alpha"], out["beta"])
-        keep = {k: np.asarray(obs[k])[live] for k in ["local"] + [c for c in CATEGORIES] +
-                [c + "_mask" for c in CATEGORIES]}
+        label = beta_mean(self.expert.ac, self.expert.network_input(obs))[2]
+        keep = {k: np.asarray(obs[k])[live] for k in ["local", *CATEGORIES, *(c + "_mask" for c in CATEGORIES)]}
         self.rows.append((keep, label[live]))
         return self.driver.act(obs, deterministic=True)
 
 
-class Student:
-    """A network with a Policy-like ``act`` (Beta mean scaled to the action bounds)."""
-
-    def __init__(self, encoder, expert, seed):
-        cfg = expert.ac.config
-        self.ac = gee.ActorCritic(local_dim=cfg["local_dim"], entity_dims=cfg["entity_dims"],
-                                  action_dim=cfg["action_dim"], encoder=encoder, seed=seed, dtype=np.float32)
-        self.low, self.high = expert.action_low, expert.action_high
-
-    def mean(self, obs):
-        out = self.ac.forward(obs, with_value=False)
-        a, b = out["alpha"].astype(np.float64), out["beta"].astype(np.float64)
-        return a, b, a / (a + b)
-
-    def act(self, obs, deterministic=True):
-        u = beta.scale(self.mean(obs)[2], self.low, self.high)
-        u[~np.asarray(obs["agent_mask"], bool)] = 0.0
-        return u
+def make_student(encoder, expert, seed):
+    """A fresh network of the PPO runs' architecture (float32) as a Policy in the expert's action bounds."""
+    cfg = expert.ac.config
+    ac = gee.ActorCritic(local_dim=cfg["local_dim"], entity_dims=cfg["entity_dims"], action_dim=cfg["action_dim"],
+                         encoder=encoder, seed=seed, dtype=np.float32)
+    return Policy(ac, expert.action_low, expert.action_high)
 
 
 def stack(rows, k_max):
@@ -102,7 +97,7 @@ def take(data, idx):
 
 
 def mse(student, data, y, batch=4096):
-    err = [((student.mean(take(data, np.arange(i, min(i + batch, len(y)))))[2] - y[i:i + batch]) ** 2).sum()
+    err = [((beta_mean(student.ac, take(data, np.arange(i, min(i + batch, len(y)))))[2] - y[i:i + batch]) ** 2).sum()
            for i in range(0, len(y), batch)]
     return float(np.sum(err) / y.size)
 
@@ -115,7 +110,7 @@ def fit(student, opt, data, y, epochs, batch, rng):
         for i in range(0, n, batch):
             idx = order[i:i + batch]
             obs = take(data, idx)
-            a, b, mu = student.mean(obs)
+            a, b, mu = beta_mean(student.ac, obs)
             dmu = 2.0 * (mu - y[idx]) / mu.size                      # dL/dmu
             s2 = (a + b) ** 2
             student.ac.zero_grad()
@@ -148,7 +143,7 @@ def main():
     held_data, held_y = stack(held.rows, k_max)
     for encoder in args.encoders:
         rng = np.random.default_rng(args.seed)
-        student = Student(encoder, expert, args.seed)
+        student = make_student(encoder, expert, args.seed)
         opt = Adam(student.ac.params, lr=args.lr)
         rows, t0 = [], time.perf_counter()
         for r in range(args.rounds + 1):
