@@ -162,7 +162,7 @@ def plot(recipes: dict, threshold: float, png_path, metric: str = "success_rate"
         for j, rows in enumerate(runs.values()):
             ax.plot([r["agent_steps"] / 1e6 for r in rows], [100 * r["success"] for r in rows], "o-",
                     color=f"C{k}", alpha=0.8, ms=3, label=label if j == 0 else None)
-    ax.axhline(100 * threshold, color="0.5", ls="--", lw=1)
+    ax.axhline(100 * threshold, color="0.5", ls="--", lw=1, label=f"threshold {100 * threshold:.0f} %")
     ax.set_xlabel("agent-steps (millions)")
     ax.set_ylabel(f"validation success (%)\n{METRICS.get(metric, metric)}")
     ax.set_ylim(-3, 103)

@@ -239,7 +239,8 @@ def run(args) -> int:
         obs = env.reset(seed=args.seed)
         while not env.done:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]
-        gif = env.render(out / "soccer" / "aware_vs_unaware.gif")
+        gif = env.render(out / "soccer" / "aware_vs_unaware.gif",
+                         title=f"aware (blue) v unaware (purple){': ' + env.outcome if env.outcome else ''}")
     events = find_events(aware, unaware, args.event_matches, out / "soccer") if not args.no_gif else []
     summary = {"aware": checkout_relative(args.aware), "unaware": checkout_relative(args.unaware),
                "matches": args.matches, "seed": args.seed,

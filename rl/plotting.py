@@ -61,12 +61,17 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
         episodic(ax, "goal_fraction_mean", "success rate", color="C2", label="goals reached (window)")
     if np.isfinite(col.get("pool_win_rate", np.full(len(x), np.nan))).any():       # self-play (rl/selfplay.py)
         ax.plot(x, col["pool_win_rate"], color="C1", lw=1.2, label="win rate vs the pool (window)")
+        for k, c, what in (("mix_bot_win_rate", "C6", "weakened bots"), ("mix_still_win_rate", "C7", "still robots")):
+            if np.isfinite(col.get(k, np.full(len(x), np.nan))).any():     # the scripted-opponent mix
+                ax.plot(x, col[k], color=c, lw=1.0, ls="--", label=f"win rate vs {what} (mix, window)")
     val = os.path.join(os.path.dirname(os.path.abspath(csv_path)), "validation.csv")
     if os.path.isfile(val):
         vrows = read_csv(val)
         if vrows and "success_rate" in vrows[0]:
+            selfplay = "pool_win_rate" in col       # soccer's validation: matches against the full-strength bot
             ax.plot([r["agent_steps"] / 1e6 for r in vrows], [r["success_rate"] for r in vrows], "o-",
-                    color="C3", ms=4, lw=1, label="validation (Beta mean)")
+                    color="C3", ms=4, lw=1,
+                    label="validation: win rate vs full-strength bot (Beta mean)" if selfplay else "validation (Beta mean)")
             smp = [r for r in vrows if np.isfinite(r.get("success_rate_sampled", np.nan))]
             if smp:
                 ax.plot([r["agent_steps"] / 1e6 for r in smp], [r["success_rate_sampled"] for r in smp], "s--",
@@ -80,7 +85,7 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
         lv = ax.twinx()
         lv.plot(x, np.where(early, np.nan, col["level_mean"]), color="0.5", lw=1, ls=":", label="level")
         lv.set_ylabel("curriculum level (dotted)")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="best", fontsize=7, framealpha=0.85)
     episodic(axes[0, 2], "episode_length_mean", "episode length (decisions)")
     ax = axes[1, 0]
     ax.plot(x, col["surrogate_loss"], label="surrogate")
