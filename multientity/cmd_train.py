@@ -104,6 +104,15 @@ def add_arguments(parser):
                         metavar="S", help="self-play, with --mix-bot: the top of that range; below 1 the "
                                           "full-strength bot, the yardstick, is never trained against "
                                           "(default %(default)s)")
+    parser.add_argument("--mix-bot-strength-step", type=float, default=SelfPlayConfig.bot_strength_step,
+                        metavar="D", help="self-play, with --mix-bot: a bot-strength curriculum: the top of the "
+                                          "range starts at --mix-bot-strength-max and rises by D (to at most 1) "
+                                          "each time the win rate vs the mixed bot over the last --match-window "
+                                          "bot matches reaches --mix-bot-win-threshold (default %(default)s: "
+                                          "fixed)")
+    parser.add_argument("--mix-bot-win-threshold", type=float, default=SelfPlayConfig.bot_win_threshold,
+                        metavar="W", help="self-play, with --mix-bot-strength-step: that win rate "
+                                          "(default %(default)s)")
     parser.add_argument("--init-policy", default=None, metavar="NPZ",
                         help="start from this policy's parameters (policy.npz or checkpoint.npz of the same "
                              "architecture, e.g. a behaviour-cloned one) instead of a fresh init; a new run only")
@@ -279,7 +288,7 @@ RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "
                 "curriculum_replay", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
                 "ball_shaping_point", "pool_size", "win_threshold",
                 "snapshot_min_iterations", "match_window", "mix_bot", "mix_still", "mix_bot_strength_min",
-                "mix_bot_strength_max", "init_policy") + tuple(
+                "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold", "init_policy") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -352,12 +361,14 @@ def run(args) -> int:
         raise ValueError("--curriculum-replay: only for navigation on the terrain curriculum (--terrain curriculum)")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
-    strengths = (args.mix_bot_strength_min, args.mix_bot_strength_max) != (SelfPlayConfig.bot_strength_min,
-                                                                           SelfPlayConfig.bot_strength_max)
+    strengths = ((args.mix_bot_strength_min, args.mix_bot_strength_max, args.mix_bot_strength_step,
+                  args.mix_bot_win_threshold)
+                 != (SelfPlayConfig.bot_strength_min, SelfPlayConfig.bot_strength_max,
+                     SelfPlayConfig.bot_strength_step, SelfPlayConfig.bot_win_threshold))
     if (args.mix_bot or args.mix_still or strengths) and not (args.task == "soccer" and args.opponent == "self-play"):
         raise ValueError("--mix-bot, --mix-still, --mix-bot-strength-*: only for soccer with --opponent self-play")
     if strengths and not args.mix_bot:
-        raise ValueError("--mix-bot-strength-min/-max: only with --mix-bot > 0")
+        raise ValueError("--mix-bot-strength-min/-max/-step, --mix-bot-win-threshold: only with --mix-bot > 0")
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
     prepare_folder(args, out)
     if args.resume:
@@ -384,7 +395,9 @@ def run(args) -> int:
                                                    window=args.match_window, seed=args.seed,
                                                    p_bot=args.mix_bot, p_still=args.mix_still,
                                                    bot_strength_min=args.mix_bot_strength_min,
-                                                   bot_strength_max=args.mix_bot_strength_max))
+                                                   bot_strength_max=args.mix_bot_strength_max,
+                                                   bot_strength_step=args.mix_bot_strength_step,
+                                                   bot_win_threshold=args.mix_bot_win_threshold))
     cfg_kw = {"num_steps_per_env": args.steps_per_env}
     for f in dataclasses.fields(PPOConfig):
         if f.name != "num_steps_per_env" and getattr(args, f.name, None) is not None:

@@ -18,7 +18,12 @@ earlier policies used against the training team". Made concrete here:
   range below 1 keeps the full-strength bot, the yardstick, out of
   training), or against robots
   that stand still with probability ``p_still``, else against the pool as
-  above. These matches are not pool matches: they are logged in their own
+  above. With ``bot_strength_step > 0`` the range's upper end is a
+  **curriculum**: it starts at ``bot_strength_max`` and rises by the step (to
+  at most 1, the yardstick's strength) each time the learner's win rate over
+  its last ``window`` matches against the mixed-in bot reaches
+  ``bot_win_threshold``; that window then starts afresh, at the new strength
+  (the column ``mix_bot_strength_max`` logs the upper end). These matches are not pool matches: they are logged in their own
   columns (``mix_bot_*_rate``, ``mix_still_*_rate`` over their last
   ``window`` matches) and never count towards a snapshot joining. With both
   probabilities 0 (the default) the pool's RNG draws exactly what it drew
@@ -71,19 +76,24 @@ class SelfPlayConfig:
     p_still: float = 0.0           # probability a match is against robots that stand still instead of the pool
     bot_strength_min: float = 1.0  # the mixed-in bot's strength is drawn uniformly from [min, max] ...
     bot_strength_max: float = 1.0  # ... (max < 1 keeps the full-strength bot, the yardstick, unseen)
+    bot_strength_step: float = 0.0  # > 0: max rises by this (to <= 1) when the win rate vs the mixed bot ...
+    bot_win_threshold: float = 0.6  # ... over its last `window` matches reaches this (0: max stays fixed)
 
     def __post_init__(self):
         for name in ("pool_size", "min_iterations", "window"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"SelfPlayConfig.{name} must be an integer >= 1, got {v!r}")
-        for name in ("p_latest", "win_threshold", "p_bot", "p_still", "bot_strength_min", "bot_strength_max"):
+        for name in ("p_latest", "win_threshold", "p_bot", "p_still", "bot_strength_min", "bot_strength_max",
+                     "bot_strength_step", "bot_win_threshold"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
                 raise ValueError(f"SelfPlayConfig.{name} must be in [0, 1], got {v!r}")
         if self.bot_strength_min > self.bot_strength_max:
             raise ValueError(f"SelfPlayConfig.bot_strength_min must be <= bot_strength_max, got "
                              f"{self.bot_strength_min} > {self.bot_strength_max}")
+        if self.bot_strength_step > 0.0 and self.p_bot == 0.0:
+            raise ValueError("SelfPlayConfig.bot_strength_step needs p_bot > 0 (a bot in the mix to raise)")
         if self.p_bot + self.p_still > 1.0:
             raise ValueError(f"SelfPlayConfig.p_bot + p_still must be <= 1, got {self.p_bot} + {self.p_still}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
@@ -105,6 +115,7 @@ class SelfPlayVecEnv:
         self.window = collections.deque(maxlen=self.cfg.window)   # outcomes of the last matches vs the pool
         self.mixed = {k: collections.deque(maxlen=self.cfg.window) for k in SCRIPTED}   # ... vs scripted ones
         self.last_join = 0                                # iteration the newest snapshot joined
+        self.bot_strength_now = self.cfg.bot_strength_max  # upper end of the mixed bot's strength (curriculum)
         self.totals = dict.fromkeys(OUTCOMES, 0)          # matches vs the pool since the start
         self._learner = None
 
@@ -152,7 +163,7 @@ class SelfPlayVecEnv:
         if cfg.p_bot + cfg.p_still > 0.0:
             u = self.rng.random()
             if u < cfg.p_bot:
-                lo, hi = cfg.bot_strength_min, cfg.bot_strength_max
+                lo, hi = cfg.bot_strength_min, self.bot_strength_now
                 return ["bot", float(lo) if lo == hi else float(lo + (hi - lo) * self.rng.random())]
             if u < cfg.p_bot + cfg.p_still:
                 return "still"
@@ -216,6 +227,8 @@ class SelfPlayVecEnv:
         for kind, p in (("bot", self.cfg.p_bot), ("still", self.cfg.p_still)):
             if p > 0.0:                                   # columns only for what the mix holds
                 out.update(zip((f"mix_{kind}_{o}_rate" for o in OUTCOMES), of(self.mixed[kind])))
+        if self.cfg.p_bot > 0.0:
+            out["mix_bot_strength_max"] = self.bot_strength_now
         return out
 
     def after_update(self, iteration: int) -> dict:
@@ -226,6 +239,12 @@ class SelfPlayVecEnv:
         if joined:
             self.snapshot(iteration)
             self.window.clear()
+        bots = self.mixed["bot"]
+        if (self.cfg.bot_strength_step > 0.0 and self.bot_strength_now < 1.0 and len(bots) == self.cfg.window
+                and r["mix_bot_win_rate"] >= self.cfg.bot_win_threshold):
+            # the bot curriculum: a harder bot from the next match on; its window measures the new strength
+            self.bot_strength_now = min(1.0, round(self.bot_strength_now + self.cfg.bot_strength_step, 12))
+            bots.clear()
         return dict(r, pool_size=len(self.pool), pool_newest_iteration=self.pool[-1]["iteration"],
                     snapshot_joined=int(joined))
 
@@ -239,7 +258,8 @@ class SelfPlayVecEnv:
         state = {"config": dataclasses.asdict(self.cfg), "rng": self.rng.bit_generator.state,
                  "pool": [[e["id"], e["iteration"]] for e in self.pool], "next_id": self.next_id,
                  "assigned": self.assigned, "window": list(self.window), "last_join": self.last_join,
-                 "totals": self.totals, "mixed": {k: list(v) for k, v in self.mixed.items()}}
+                 "totals": self.totals, "mixed": {k: list(v) for k, v in self.mixed.items()},
+                 "bot_strength_now": self.bot_strength_now}
         return arrays, state
 
     def load_trainer_state(self, arrays, state) -> None:
@@ -266,3 +286,4 @@ class SelfPlayVecEnv:
         self.mixed = {k: collections.deque(state.get("mixed", {}).get(k, []), maxlen=self.cfg.window)
                       for k in SCRIPTED}
         self.totals = dict(state["totals"])
+        self.bot_strength_now = float(state.get("bot_strength_now", self.cfg.bot_strength_max))

@@ -376,7 +376,8 @@ def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_che
                      (["soccer", "--ball-shaping-point", "behind"], "--ball-shaping-point"),
                      (["navigation", "--mix-bot", "0.2"], "--mix-bot"),
                      (["soccer", "--opponent", "bot", "--mix-still", "0.2"], "--mix-still"),
-                     (["soccer", "--mix-bot-strength-max", "0.5"], "--mix-bot-strength-min/-max: only with"),
+                     (["soccer", "--mix-bot-strength-max", "0.5"], "--mix-bot-strength-min/-max/-step"),
+                     (["soccer", "--mix-bot-strength-step", "0.1"], "only with --mix-bot > 0"),
                      (["soccer", "--mix-bot", "0.7", "--mix-still", "0.5"], "p_bot + p_still")):
         err = _error_line(capsys, ["train"] + bad + ["--iterations", "1", "--out", str(tmp_path / "bad")])
         assert msg in err, bad

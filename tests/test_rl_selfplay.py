@@ -142,7 +142,7 @@ def test_scripted_opponents_in_the_mix_are_played_and_kept_out_of_the_pool_windo
     sp.cfg.bot_strength_min = 0.25
     drawn = [sp.draw_match()[1] for _ in range(400)]
     assert min(drawn) >= 0.25 and max(drawn) <= 1.0 and abs(np.mean(drawn) - 0.625) < 0.05
-    sp.cfg.bot_strength_max = 0.5                                # the full-strength bot kept out
+    sp.cfg.bot_strength_max = sp.bot_strength_now = 0.5          # the full-strength bot kept out
     drawn = [sp.draw_match()[1] for _ in range(400)]
     assert min(drawn) >= 0.25 and max(drawn) <= 0.5
     assert strengths                                             # the loop saw bots of drawn strength
@@ -157,6 +157,52 @@ def test_without_a_mix_the_draws_are_those_of_the_pool_alone():
         for it in (1, 2, 3):
             s.snapshot(it)
     assert [sp.draw_match() for _ in range(50)] == [twin.draw()["id"] for _ in range(50)]
+
+
+def test_the_bot_curriculum_raises_the_strength_on_a_full_window_at_the_threshold():
+    """bot_strength_step > 0: the top of the mixed bot's range starts at bot_strength_max and rises by
+    the step (capped at 1) only when the last `window` bot matches reach bot_win_threshold; that
+    window then starts afresh, and the draws use the new top from the next match on."""
+    cfg = SelfPlayConfig(p_bot=1.0, bot_strength_min=0.0, bot_strength_max=0.5, bot_strength_step=0.3,
+                         bot_win_threshold=0.6, window=10)
+    sp, _ = _attached(cfg)
+    sp.reset()
+    assert sp.rates()["mix_bot_strength_max"] == 0.5
+    sp.mixed["bot"].extend(["win"] * 6 + ["loss"] * 3)             # 9 of 10: the window is not full
+    sp.after_update(1)
+    assert sp.bot_strength_now == 0.5
+    sp.mixed["bot"].append("draw")                                # full, 6/10 = the threshold
+    row = sp.after_update(2)
+    assert sp.bot_strength_now == pytest.approx(0.8) and len(sp.mixed["bot"]) == 0
+    assert row["mix_bot_strength_max"] == pytest.approx(0.5)     # the row reports what this iteration played
+    assert max(sp.draw_match()[1] for _ in range(200)) > 0.5     # draws reach the new top ...
+    assert all(0.0 <= sp.draw_match()[1] <= 0.8 for _ in range(200))
+    sp.mixed["bot"].extend(["win"] * 5 + ["loss"] * 5)           # ... below the threshold: stays
+    sp.after_update(3)
+    assert sp.bot_strength_now == pytest.approx(0.8)
+    sp.mixed["bot"].clear()
+    sp.mixed["bot"].extend(["win"] * 10)
+    sp.after_update(4)
+    assert sp.bot_strength_now == 1.0                             # capped at the yardstick's strength
+    sp.mixed["bot"].extend(["win"] * 10)
+    sp.after_update(5)
+    assert sp.bot_strength_now == 1.0 and len(sp.mixed["bot"]) == 10
+    fixed, _ = _attached(SelfPlayConfig(p_bot=1.0, bot_strength_min=0.0, bot_strength_max=0.5, window=10))
+    fixed.reset()
+    fixed.mixed["bot"].extend(["win"] * 10)
+    fixed.after_update(1)
+    assert fixed.bot_strength_now == 0.5                          # step 0: the range is fixed
+    arrays, state = sp.trainer_state()                            # the top survives a checkpoint
+    twin, _ = _attached(cfg)
+    twin.load_trainer_state(arrays, state)
+    assert twin.bot_strength_now == 1.0
+    old = dict(state)
+    old.pop("bot_strength_now")                                   # written before the curriculum existed
+    twin2, _ = _attached(cfg)
+    twin2.load_trainer_state(arrays, old)
+    assert twin2.bot_strength_now == 0.5
+    with pytest.raises(ValueError, match="bot_strength_step needs p_bot"):
+        SelfPlayConfig(bot_strength_step=0.1)
 
 
 # ---- checkpoint --------------------------------------------------------------------------------
@@ -182,7 +228,8 @@ def test_trainer_state_round_trip_restores_pool_rng_and_assignments_bit_for_bit(
         _attached(SelfPlayConfig(pool_size=4))[0].load_trainer_state(arrays, state)
     old = dict(state, config={k: v for k, v in state["config"].items()   # written before the mix existed
                               if k not in ("p_bot", "p_still", "bot_strength_min",
-                                                         "bot_strength_max")})
+                                                         "bot_strength_max", "bot_strength_step",
+                                                         "bot_win_threshold")})
     old.pop("mixed")
     _attached(SelfPlayConfig(pool_size=3))[0].load_trainer_state(arrays, old)
     with pytest.raises(ValueError, match="self-play config"):
@@ -223,6 +270,7 @@ def test_the_trainer_checkpoints_the_pool_and_resumes_it(tmp_path):
 @pytest.mark.parametrize("field,value", [("pool_size", 0), ("window", 0), ("min_iterations", 1.5),
                                          ("p_latest", 1.5), ("win_threshold", -0.1), ("seed", "x"),
                                          ("p_bot", -0.1), ("p_still", 1.2), ("bot_strength_min", 2.0),
+                                         ("bot_strength_step", 1.5), ("bot_win_threshold", -0.5),
                                          ("pool_size", True)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"SelfPlayConfig.{field}"):
