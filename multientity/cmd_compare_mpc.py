@@ -117,7 +117,9 @@ def _centroid_policy(ckpt):
     extra = policy.spec.get("extra", {})
     if extra.get("task") != "centroid":
         raise ValueError(f"{ckpt}: a policy for task {extra.get('task')!r}; compare-mpc needs a centroid policy")
-    return policy, {k: v for k, v in extra.get("env_options", {}).items() if k != "n_robots"}
+    # training-only options: every trial runs to its time limit and is scored by the same metrics
+    training_only = ("n_robots", "terminate_on_collision", "reward_scales")
+    return policy, {k: v for k, v in extra.get("env_options", {}).items() if k not in training_only}
 
 
 def _run_trials(args, episode, media, t_start):

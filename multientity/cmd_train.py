@@ -125,8 +125,11 @@ def add_arguments(parser):
                              "nearest goal, or the greedy robot-goal matching (default %(default)s, as the "
                              "shipped policies)")
     parser.add_argument("--reward-scale", action="append", default=[], metavar="TERM=SCALE",
-                        help="navigation reward term scale, e.g. termination=100 (repeatable; "
-                             "sim.navigation.DEFAULT_SCALES lists the terms)")
+                        help="navigation or centroid reward term scale, e.g. termination=100 (repeatable; "
+                             "sim.navigation.DEFAULT_SCALES, sim.centroid.DEFAULT_SCALES list the terms)")
+    parser.add_argument("--terminate-on-collision", action="store_true", default=None,
+                        help="centroid: a decision with a pair of robots closer than 1.6 m ends the episode "
+                             "as a failure (training only: compare-mpc runs every trial to its time limit)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
                         help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
@@ -167,6 +170,20 @@ def add_arguments(parser):
     parser.add_argument("--overwrite", action="store_true", help="start afresh even if --out holds a run")
 
 
+def _reward_scales(items) -> dict:
+    """``["term=2.5", ...]`` (--reward-scale) -> ``{"term": 2.5}``; a malformed item is a ValueError."""
+    scales = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        try:
+            scales[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}") from None
+        if not sep:
+            raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}")
+    return scales
+
+
 def env_options_from_args(args) -> dict:
     robots = args.robots or {"centroid": "1-6", "soccer": "1-3"}.get(args.task, "1-4")
     opts = {"n_robots": parse_range(robots)}
@@ -179,6 +196,12 @@ def env_options_from_args(args) -> dict:
                 opts["ball_shaping_point"] = args.ball_shaping_point
         if args.unaware:
             opts.update(observe_teammates=False, observe_opponents=False)
+    if args.task == "centroid" and getattr(args, "terminate_on_collision", None):
+        opts["terminate_on_collision"] = True
+    if args.task in ("navigation", "centroid"):
+        scales = _reward_scales(getattr(args, "reward_scale", None))
+        if scales:
+            opts["reward_scales"] = scales
     if args.task == "navigation":
         opts.update(n_goals=parse_range(args.goals), terrain=args.terrain)
         if getattr(args, "shaping_metric", None):
@@ -191,17 +214,6 @@ def env_options_from_args(args) -> dict:
             opts["entity_order"] = args.entity_order
         if getattr(args, "curriculum_replay", None):
             opts["curriculum_replay"] = True
-        scales = {}
-        for item in getattr(args, "reward_scale", None) or ():
-            name, sep, value = item.partition("=")
-            try:
-                scales[name.strip()] = float(value)
-            except ValueError:
-                raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}") from None
-            if not sep:
-                raise ValueError(f"--reward-scale: expected TERM=NUMBER, got {item!r}")
-        if scales:
-            opts["reward_scales"] = scales
     if args.task == "packing":     # trained on the distance curriculum (sim/packing.py)
         opts.update(n_boxes=parse_range(args.boxes), curriculum=True)
         if getattr(args, "reward_form", None):
@@ -285,7 +297,7 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
-                "curriculum_replay", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
+                "curriculum_replay", "terminate_on_collision", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
                 "ball_shaping_point", "pool_size", "win_threshold",
                 "snapshot_min_iterations", "match_window", "mix_bot", "mix_still", "mix_bot_strength_min",
                 "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold", "init_policy") + tuple(
@@ -359,6 +371,10 @@ def run(args) -> int:
         raise ValueError("--resume and --overwrite exclude each other")
     if args.curriculum_replay and (args.task != "navigation" or args.terrain != "curriculum"):
         raise ValueError("--curriculum-replay: only for navigation on the terrain curriculum (--terrain curriculum)")
+    if args.reward_scale and args.task not in ("navigation", "centroid"):
+        raise ValueError("--reward-scale: only for navigation and centroid")
+    if args.terminate_on_collision and args.task != "centroid":
+        raise ValueError("--terminate-on-collision: only for centroid")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
     strengths = ((args.mix_bot_strength_min, args.mix_bot_strength_max, args.mix_bot_strength_step,
