@@ -3,9 +3,11 @@
     python reports/soccer/probes/summary.py > reports/soccer/probes/summary.txt
 
 Per run: the iteration of its first training win, the iterations at which a snapshot joined the pool,
-the highest win rate against the pool, and every 200 iterations the win rates of the mix's windows
+the highest win rate against the pool (from 50 iterations after the start or
+the last join on, when its window holds enough matches), and every 200 iterations the win rates of the mix's windows
 (against the weakened bot and against still robots; ``mix_*`` columns, over the last 200 such matches).
-The shipped unaware run (reports/soccer/runs/unaware) is printed beside them for its first win.
+With the bot curriculum, the iterations at which it raised the strength; each run's validation against
+the full-strength bot. The shipped unaware run (reports/soccer/runs/unaware) is printed beside them.
 """
 
 import csv
@@ -14,6 +16,9 @@ import pathlib
 
 HERE = pathlib.Path(__file__).resolve().parent
 RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_unaware_s0",
+        "cur_aware_s0 (bot curriculum)": HERE / "cur_aware_s0",
+        "cur_unaware_s0 (bot curriculum)": HERE / "cur_unaware_s0",
+        "bot1_s0 (bots up to full strength, stopped at 1,117)": HERE / "bot1_s0_stopped",
         "shipped unaware": HERE.parent / "runs" / "unaware"}
 
 
@@ -25,10 +30,31 @@ for name, folder in RUNS.items():
     rows = list(csv.DictReader(open(folder / "progress.csv")))
     first = next((r["iteration"] for r in rows if num(r["success_rate"]) > 0), "never")
     joined = [r["iteration"] for r in rows if r["snapshot_joined"] == "1"]
-    best = max(num(r["pool_win_rate"]) for r in rows if not math.isnan(num(r["pool_win_rate"])))
+    # the pool's window starts empty when a snapshot joins: skip the 50 iterations after each join
+    last, settled = 0, []
+    for r in rows:
+        if r["snapshot_joined"] == "1":
+            last = int(r["iteration"])
+        if int(r["iteration"]) - last >= 50 and not math.isnan(num(r["pool_win_rate"])):
+            settled.append(num(r["pool_win_rate"]))
+    best = max(settled)
     print(f"{name}: first training win at iteration {first}; snapshots joined at {joined or 'none'}; "
           f"highest win rate against the pool {best:.1%}")
     if "mix_bot_win_rate" in rows[0]:
         for r in rows[199::200]:
+            top = (f" (bot strength up to {num(r['mix_bot_strength_max']):.3g})"
+                   if r.get("mix_bot_strength_max") not in (None, "") else "")
             print(f"  iteration {r['iteration']:>4}: vs weakened bot win {num(r['mix_bot_win_rate']):.0%} "
-                  f"loss {num(r['mix_bot_loss_rate']):.0%}; vs still robots win {num(r['mix_still_win_rate']):.0%}")
+                  f"loss {num(r['mix_bot_loss_rate']):.0%}{top}; vs still robots win "
+                  f"{num(r['mix_still_win_rate']):.0%}")
+        raised = [(r["iteration"], r["mix_bot_strength_max"]) for prev, r in zip(rows, rows[1:])
+                  if r.get("mix_bot_strength_max") not in (None, "")
+                  and r["mix_bot_strength_max"] != prev["mix_bot_strength_max"]]
+        if raised:
+            print("  the bot curriculum raised the strength at (iteration, new top): " + ", ".join(
+                f"({i}, {num(v):.3g})" for i, v in raised))
+    val = folder / "validation.csv"
+    if val.is_file():
+        vrows = list(csv.DictReader(open(val)))
+        print("  validation vs the full-strength bot (20 matches each), win %: " + ", ".join(
+            f"{r['iteration']}: {100 * num(r['win_rate_bot']):.0f}" for r in vrows))
