@@ -5,13 +5,15 @@ the concatenation ablation) on a batch of simulated environments.
     # (the table's reward, bootstrapped time-outs, no normalisation: the defaults):
     multientity train navigation --encoder gee --iterations 400 --seed 0 --out runs/navigation_gee
     multientity train navigation --encoder gee --validate-every 200 --seed 1 --out runs/nav_s1   # with validation
-    multientity train centroid --encoder gee --iterations 450 --seed 0 --out runs/centroid_gee450
+    multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 \
+        --reward-scale collision=-50 --out runs/centroid_gee                # the shipped centroid policy
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
 
-The shipped checkpoints were trained by the code before the trainer sampled
-actions for live agent slots only (git history: commit 01de6db); that change
-alters the random stream, so today the same command trains a different run
-of the same recipe (every run is still reproducible from its seed).
+Checkpoints trained before the trainer sampled actions for live agent slots
+only (git history: up to commit 01de6db; e.g. the run in
+reports/navigation/snapshot_400/) came from another random stream, so
+today the same command trains a different run of the same recipe (every run
+is still reproducible from its seed at its commit).
 
 The run folder gets ``run.json`` (the command's settings), ``progress.csv``
 (one row per iteration), ``learning_curves.png``, ``checkpoint.npz`` (the

@@ -200,3 +200,21 @@ multientity compare-runs "PPO from the cloned concatenation=$R7D/ft_concat" "PPO
 python reports/navigation/learner/round7/levels.py > reports/navigation/learner/round7/levels.txt
 # the soccer mix probe's training figures (docs/soccer.md):
 python reports/soccer/probes/summary.py > reports/soccer/probes/summary.txt
+
+# ---- round 8 (session 9): where completion time goes; the centroid's 1.6 m constraint ----
+R8D=reports/navigation/learner/round8
+python $R8D/paths.py --episodes 30 > $R8D/paths.txt
+C8="multientity train centroid --encoder gee --iterations 1000 --schedule linear --learning-rate 3e-4"
+$C8 --seed 0 --out runs/s9/centroid_s0                                          # the reward as shipped
+$C8 --seed 0 --terminate-on-collision --out runs/s9/centroid_term_s0            # a close pair ends the episode
+$C8 --seed 0 --reward-scale collision=-50 --out runs/s9/centroid_col50_s0       # collision x 10
+$C8 --seed 1 --reward-scale collision=-50 --out runs/s9/centroid_col50_s1
+$C8 --seed 2 --reward-scale collision=-50 --out runs/s9/centroid_col50_s2
+# each final checkpoint against the MPC (10 trials, 15 s; copied to $R8D/<run>/compare_mpc.md):
+for r in centroid_s0 centroid_term_s0 centroid_col50_s0 centroid_col50_s1 centroid_col50_s2; do
+  multientity compare-mpc --checkpoint runs/s9/$r/policy.npz --scaling --no-gif --out runs/s9/cmp_$r; done
+python $R8D/centroid_training.py > $R8D/centroid_training.md
+python $R8D/centroid_table.py > $R8D/centroid_table.md
+# centroid_col50_s0's policy.npz is now checkpoints/centroid_gee.npz; the one shipped before is reports/centroid/previous_450/policy.npz
+python $R8D/centroid_failures.py $R8D/centroid_s0/checkpoint_it440.npz $R8D/centroid_s0/policy.npz checkpoints/centroid_gee.npz reports/centroid/previous_450/policy.npz > $R8D/centroid_failures.md   # checkpoint_it440: centroid_s0's checkpoint.npz copied at iteration 440
+multientity compare-mpc --update-reports   # reports/centroid.md from the new checkpoints/centroid_gee.npz
