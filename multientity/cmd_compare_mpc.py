@@ -5,6 +5,7 @@ the same 10 Hz decision rate.
     multientity compare-mpc                          # 10 trials x {4, 10} cuboids: runs/compare_mpc/centroid.md
     multientity compare-mpc --trials 2 --robots 4    # a quick look
     multientity compare-mpc --update-reports         # regenerate the shipped reports/centroid.md
+    multientity compare-mpc --spread runs/c_s1/policy.npz runs/c_s2/policy.npz   # + other seeds' RL rows
 
 For each robot count and trial k (the env's ``reset(seed + k)``: both
 controllers start from the same spawn) it runs the RL policy
@@ -18,7 +19,9 @@ the paper's OCP with ``rho + rho_margin``), and reports mean ± std of:
 - compute per control step (ms, mean over the trial): the MPC's solve time,
   the policy's batched forward pass for all robots (one 0.1 s decision),
 
-beside the paper's numbers. It also times both controllers for R = 2…10 (a
+beside the paper's numbers. ``--spread CKPT ...`` adds the RL trials of other
+checkpoints (other seeds of the same command) on the same spawns, and the
+min / median / max of the successes over them and the main one. It also times both controllers for R = 2…10 (a
 short episode each) for the compute-vs-R plot, and writes one GIF per
 controller (R = 4, trial 0).
 """
@@ -33,7 +36,7 @@ import numpy as np
 
 import sim
 from gee.checkpoint import write_text_atomic
-from multientity.cli import report_folder
+from multientity.cli import checkout_relative, report_folder
 from multientity.mpc_driver import MPCController, run_episode
 from rl import load_policy
 from rl.plotting import save_figure
@@ -65,6 +68,9 @@ def add_arguments(parser):
                         help=f"write into this checkout's reports/ folder ({ROOT / 'reports'}), replacing the "
                              "committed report")
     parser.add_argument("--no-gif", action="store_true")
+    parser.add_argument("--spread", nargs="+", default=[], metavar="CKPT",
+                        help="other centroid checkpoints (e.g. the other seeds of the shipped command): their RL "
+                             "trials on the same spawns and the seed spread of the successes in the report")
 
 
 def _ms(log):
@@ -83,6 +89,7 @@ def run(args) -> int:
     if args.trials < 1 or any(r < 1 for r in args.robots):
         raise ValueError("--trials and --robots must be >= 1")
     policy, env_opts = _centroid_policy(pathlib.Path(args.checkpoint))
+    others = [(path, *_centroid_policy(pathlib.Path(path))) for path in args.spread]   # refused before any file
     for R in set(args.robots) | set(args.scaling or ()):      # every robot count, before any file is made
         sim.make("centroid", n_robots=R, **env_opts)
     out = pathlib.Path(report_folder(args, "runs/compare_mpc", ROOT / "reports"))
@@ -97,10 +104,12 @@ def run(args) -> int:
         return env, run_episode(ctrl, env, seed=seed, max_steps=max_steps)
 
     rows, trials = _run_trials(args, episode, media, t_start)
+    spread = _spread_trials(args, others)
+    trials["spread"] = {path: {str(R): r for R, r in per_R.items()} for path, per_R in spread.items()}
     scaling = _time_scaling(args, episode)
     if scaling:
         _plot_scaling(scaling, media)
-    L = _report(args, rows, scaling, t_start)
+    L = _report(args, rows, scaling, t_start, spread)
     write_text_atomic(media / "results.json", json.dumps(
         {"trials": trials, "scaling_ms": {str(k): v for k, v in scaling.items()},
          "settings": {k: v for k, v in vars(args).items() if not k.startswith("_")}}, indent=1))
@@ -150,6 +159,24 @@ def _run_trials(args, episode, media, t_start):
     return rows, trials
 
 
+def _spread_trials(args, others):
+    """The RL trials of each ``--spread`` checkpoint on the same spawns (seed + k) and robot counts:
+    {path: {R: {"success": [bool], "tracking_error_m": [float], "min_distance_m": [float]}}}."""
+    spread = {}
+    for path, policy, opts in others:
+        spread[path] = {}
+        for R in args.robots:
+            logs = [run_episode(policy, sim.make("centroid", n_robots=R, time_limit_s=args.time_limit,
+                                                 record=False, **opts), seed=args.seed + k)
+                    for k in range(args.trials)]
+            spread[path][R] = {"success": [bool(lg["success"]) for lg in logs],
+                               "tracking_error_m": [float(lg["tracking_error_m"]) for lg in logs],
+                               "min_distance_m": [float(lg["min_distance_m"]) for lg in logs]}
+            print(f"  spread: {checkout_relative(path)} R={R:2d}: {sum(spread[path][R]['success'])}/{args.trials}",
+                  flush=True)
+    return spread
+
+
 def _time_scaling(args, episode):
     """Compute per decision vs R: {R: {name: (median ms, 90th percentile ms)}} over the first
     ``args.scaling_steps`` decisions of trial 0's spawn."""
@@ -183,10 +210,12 @@ def _plot_scaling(scaling, media):
     save_figure(fig, media / "compute_vs_robots.png", dpi=90)
 
 
-def _report(args, rows, scaling, t_start):
+def _report(args, rows, scaling, t_start, spread=None):
     """The lines of reports/centroid.md."""
     L = ["# Centroid control: RL vs MPC", "",
-         "Written by `multientity compare-mpc --update-reports` from `checkpoints/centroid_gee.npz`; rerun it to regenerate every "
+         f"Written by `multientity compare-mpc` from `{checkout_relative(args.checkpoint)}`"
+         + (" with `--spread " + " ".join(checkout_relative(p) for p in args.spread) + "`" if args.spread else "")
+         + "; rerun it to regenerate every "
          f"number. {args.trials} seeded trials per row (trial k = `reset(seed={args.seed} + k)`, the same spawn for "
          f"both controllers), {args.time_limit:g} s episodes, spawn 5–15 m from the goal. Both controllers drive the "
          "same pymunk cuboids through the same force-limited tracking at 10 Hz. Compute is the mean per control "
@@ -199,6 +228,8 @@ def _report(args, rows, scaling, t_start):
         for name in ("rl", "mpc"):
             L += _table_rows(name, R, rows[(name, R)])
     L += ["", "Success: centroid within 0.1 m at the end and no pair ever closer than 1.6 m (robot centres).", ""]
+    if spread:
+        L += _spread_rows(args, rows, spread)
     if scaling:
         L += ["## Compute per control step vs number of robots", "",
               f"Median (90th percentile) over the first {args.scaling_steps} decisions after the spawn, the "
@@ -213,6 +244,25 @@ def _report(args, rows, scaling, t_start):
           "closed loop through the force-limited pymunk tracking overshoots the 1.6 m limit "
           "(`python benchmarks/bench_sim.py --mpc --rho-margin 0 0.1`).", "",
           f"_Generated in {time.perf_counter() - t_start:.0f} s._", ""]
+    return L
+
+
+def _spread_rows(args, rows, spread):
+    """The seed-spread section: each checkpoint's RL successes per robot count, then min / median / max."""
+    L = ["## Seed spread", "",
+         f"The RL rows of the other checkpoints given with `--spread` (e.g. the other seeds of the command that "
+         f"trained the policy above), on the same {args.trials} spawns; success as above, tracking error mean ± std.",
+         "", "| checkpoint | " + " | ".join(f"{R} robots: success | tracking error (m)" for R in args.robots) + " |",
+         "|---|" + "---|---|" * len(args.robots)]
+    table = {checkout_relative(args.checkpoint) + " (the policy above)": {R: rows[("rl", R)] for R in args.robots}}
+    table.update({checkout_relative(p): per_R for p, per_R in spread.items()})
+    for name, per_R in table.items():
+        L.append(f"| `{name}` | " + " | ".join(
+            f"{sum(per_R[R]['success'])}/{len(per_R[R]['success'])} | {_fmt(per_R[R]['tracking_error_m'], '%.5f')}"
+            for R in args.robots) + " |")
+    L += ["", f"Successes out of {args.trials} over these {len(table)} checkpoints, min / median / max: "
+          + "; ".join(f"{R} robots {min(c)} / {np.median(c):g} / {max(c)}"
+                      for R in args.robots for c in [[sum(per_R[R]['success']) for per_R in table.values()]]), ""]
     return L
 
 

@@ -23,7 +23,8 @@ earlier policies used against the training team". Made concrete here:
   at most 1, the yardstick's strength) each time the learner's win rate over
   its last ``window`` matches against the mixed-in bot reaches
   ``bot_win_threshold``; that window then starts afresh, at the new strength
-  (the column ``mix_bot_strength_max`` logs the upper end). These matches are not pool matches: they are logged in their own
+  (the column ``mix_bot_strength_max`` logs the upper end). These matches
+  are not pool matches: they are logged in their own
   columns (``mix_bot_*_rate``, ``mix_still_*_rate`` over their last
   ``window`` matches) and never count towards a snapshot joining. With both
   probabilities 0 (the default) the pool's RNG draws exactly what it drew
@@ -77,7 +78,7 @@ class SelfPlayConfig:
     bot_strength_min: float = 1.0  # the mixed-in bot's strength is drawn uniformly from [min, max] ...
     bot_strength_max: float = 1.0  # ... (max < 1 keeps the full-strength bot, the yardstick, unseen)
     bot_strength_step: float = 0.0  # > 0: max rises by this (to <= 1) when the win rate vs the mixed bot ...
-    bot_win_threshold: float = 0.6  # ... over its last `window` matches reaches this (0: max stays fixed)
+    bot_win_threshold: float = 0.6  # ... over its last `window` bot matches reaches this (step 0: max is fixed)
 
     def __post_init__(self):
         for name in ("pool_size", "min_iterations", "window"):

@@ -183,6 +183,23 @@ def test_report_commands_write_under_runs_unless_told_to_update_the_shipped_repo
         assert "--out and --update-reports exclude each other" in err, cmd
 
 
+def test_compare_mpc_spread_adds_the_other_checkpoints_rl_rows_and_refuses_a_wrong_task(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    other = ROOT / "reports" / "centroid" / "previous_450" / "policy.npz"
+    assert cli.main(["compare-mpc", "--trials", "2", "--robots", "2", "--time-limit", "0.5", "--scaling",
+                     "--no-gif", "--spread", str(other), "--out", str(out)]) == 0
+    report = (out / "centroid.md").read_text()
+    assert "## Seed spread" in report and "`reports/centroid/previous_450/policy.npz`" in report
+    assert "--spread reports/centroid/previous_450/policy.npz" in report
+    line = next(x for x in report.splitlines() if x.startswith("Successes out of 2 over these 2 checkpoints"))
+    lo, med, hi = (float(v) for v in line.split("2 robots ")[1].split(" / "))
+    assert 0 <= lo <= med <= hi <= 2
+    bad = tmp_path / "bad"
+    err = _error_line(capsys, ["compare-mpc", "--spread", str(ROOT / "checkpoints" / "navigation_gee.npz"),
+                               "--out", str(bad)])
+    assert "compare-mpc needs a centroid policy" in err and not bad.exists()
+
+
 def test_train_packing_stores_its_task_options(tmp_path):
     import json
     out = tmp_path / "pack"
