@@ -254,15 +254,15 @@ def _spread_rows(args, rows, spread):
          f"trained the policy above), on the same {args.trials} spawns; success as above, tracking error mean ± std.",
          "", "| checkpoint | " + " | ".join(f"{R} robots: success | tracking error (m)" for R in args.robots) + " |",
          "|---|" + "---|---|" * len(args.robots)]
-    table = {checkout_relative(args.checkpoint) + " (the policy above)": {R: rows[("rl", R)] for R in args.robots}}
-    table.update({checkout_relative(p): per_R for p, per_R in spread.items()})
-    for name, per_R in table.items():
-        L.append(f"| `{name}` | " + " | ".join(
+    table = [(f"`{checkout_relative(args.checkpoint)}` (the policy above)", {R: rows[("rl", R)] for R in args.robots})]
+    table += [(f"`{checkout_relative(p)}`", per_R) for p, per_R in spread.items()]
+    for name, per_R in table:
+        L.append(f"| {name} | " + " | ".join(
             f"{sum(per_R[R]['success'])}/{len(per_R[R]['success'])} | {_fmt(per_R[R]['tracking_error_m'], '%.5f')}"
             for R in args.robots) + " |")
     L += ["", f"Successes out of {args.trials} over these {len(table)} checkpoints, min / median / max: "
           + "; ".join(f"{R} robots {min(c)} / {np.median(c):g} / {max(c)}"
-                      for R in args.robots for c in [[sum(per_R[R]['success']) for per_R in table.values()]]), ""]
+                      for R in args.robots for c in [[sum(per_R[R]['success']) for _, per_R in table]]), ""]
     return L
 
 

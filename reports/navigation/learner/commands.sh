@@ -217,4 +217,4 @@ python $R8D/centroid_training.py > $R8D/centroid_training.md
 python $R8D/centroid_table.py > $R8D/centroid_table.md
 # centroid_col50_s0's policy.npz is now checkpoints/centroid_gee.npz; the one shipped before is reports/centroid/previous_450/policy.npz
 python $R8D/centroid_failures.py $R8D/centroid_s0/checkpoint_it440.npz $R8D/centroid_s0/policy.npz checkpoints/centroid_gee.npz reports/centroid/previous_450/policy.npz > $R8D/centroid_failures.md   # checkpoint_it440: centroid_s0's checkpoint.npz copied at iteration 440
-multientity compare-mpc --update-reports   # reports/centroid.md from the new checkpoints/centroid_gee.npz
+multientity compare-mpc --update-reports --spread $R8D/centroid_col50_s1/policy.npz $R8D/centroid_col50_s2/policy.npz   # reports/centroid.md from the new checkpoints/centroid_gee.npz, the other two seeds beside it
