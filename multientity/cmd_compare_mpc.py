@@ -21,9 +21,9 @@ the paper's OCP with ``rho + rho_margin``), and reports mean ± std of:
 
 beside the paper's numbers. ``--spread CKPT ...`` adds the RL trials of other
 checkpoints (other seeds of the same command) on the same spawns, and the
-min / median / max of the successes over them and the main one. It also times both controllers for R = 2…10 (a
-short episode each) for the compute-vs-R plot, and writes one GIF per
-controller (R = 4, trial 0).
+min / median / max of the successes over them and the main one. It also
+times both controllers for R = 2…10 (a short episode each) for the
+compute-vs-R plot, and writes one GIF per controller (R = 4, trial 0).
 """
 
 from __future__ import annotations
@@ -152,16 +152,22 @@ def _run_trials(args, episode, media, t_start):
                       f"tracking {log['tracking_error_m']:.4f} m, settling {log['settling_time_s']:.2f} s, "
                       f"min distance {log['min_distance_m']:.3f} m, {log['compute_ms']:.2f} ms/step "
                       f"[{done}/{n_runs}, ETA {el / done * (n_runs - done):.0f} s]", flush=True)
-            rows[(name, R)] = {m: [float(lg[m]) for lg in logs] for m, _, _ in METRICS}
-            rows[(name, R)]["success"] = [bool(lg["success"]) for lg in logs]
-            rows[(name, R)]["min_distance_m"] = [float(lg["min_distance_m"]) for lg in logs]
-            trials[f"{name}_R{R}"] = rows[(name, R)]
+            rows[(name, R)] = trials[f"{name}_R{R}"] = _row(logs)
     return rows, trials
+
+
+def _row(logs):
+    """One table row's per-trial values from ``run_episode`` logs (``compute_ms`` set):
+    {metric: [float], "success": [bool], "min_distance_m": [float]}."""
+    row = {m: [float(lg[m]) for lg in logs] for m, _, _ in METRICS}
+    row["success"] = [bool(lg["success"]) for lg in logs]
+    row["min_distance_m"] = [float(lg["min_distance_m"]) for lg in logs]
+    return row
 
 
 def _spread_trials(args, others):
     """The RL trials of each ``--spread`` checkpoint on the same spawns (seed + k) and robot counts:
-    {path: {R: {"success": [bool], "tracking_error_m": [float], "min_distance_m": [float]}}}."""
+    {path: {R: row}}, rows as :func:`_row`."""
     spread = {}
     for path, policy, opts in others:
         spread[path] = {}
@@ -169,9 +175,9 @@ def _spread_trials(args, others):
             logs = [run_episode(policy, sim.make("centroid", n_robots=R, time_limit_s=args.time_limit,
                                                  record=False, **opts), seed=args.seed + k)
                     for k in range(args.trials)]
-            spread[path][R] = {"success": [bool(lg["success"]) for lg in logs],
-                               "tracking_error_m": [float(lg["tracking_error_m"]) for lg in logs],
-                               "min_distance_m": [float(lg["min_distance_m"]) for lg in logs]}
+            for lg in logs:
+                lg["compute_ms"] = _ms(lg)
+            spread[path][R] = _row(logs)
             print(f"  spread: {checkout_relative(path)} R={R:2d}: {sum(spread[path][R]['success'])}/{args.trials}",
                   flush=True)
     return spread
