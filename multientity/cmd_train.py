@@ -132,6 +132,9 @@ def add_arguments(parser):
     parser.add_argument("--terminate-on-collision", action="store_true", default=None,
                         help="centroid: a decision with a pair of robots closer than 1.6 m ends the episode "
                              "as a failure (training only: compare-mpc runs every trial to its time limit)")
+    parser.add_argument("--collision-margin", type=float, default=None, metavar="M",
+                        help="centroid: the collision penalty starts M m beyond the 1.6 m constraint (default 0; "
+                             "success is still judged at 1.6 m; training only, like --terminate-on-collision)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
                         help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
@@ -200,6 +203,8 @@ def env_options_from_args(args) -> dict:
             opts.update(observe_teammates=False, observe_opponents=False)
     if args.task == "centroid" and getattr(args, "terminate_on_collision", None):
         opts["terminate_on_collision"] = True
+    if args.task == "centroid" and getattr(args, "collision_margin", None) is not None:
+        opts["collision_margin"] = float(args.collision_margin)
     if args.task in ("navigation", "centroid"):
         scales = _reward_scales(getattr(args, "reward_scale", None))
         if scales:
@@ -299,8 +304,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
-                "curriculum_replay", "terminate_on_collision", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
-                "ball_shaping_point", "pool_size", "win_threshold",
+                "curriculum_replay", "terminate_on_collision", "collision_margin", "dtype", "seed", "opponents",
+                "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size", "win_threshold",
                 "snapshot_min_iterations", "match_window", "mix_bot", "mix_still", "mix_bot_strength_min",
                 "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold", "init_policy") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
@@ -377,6 +382,8 @@ def run(args) -> int:
         raise ValueError("--reward-scale: only for navigation and centroid")
     if args.terminate_on_collision and args.task != "centroid":
         raise ValueError("--terminate-on-collision: only for centroid")
+    if args.collision_margin is not None and args.task != "centroid":
+        raise ValueError("--collision-margin: only for centroid")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
     strengths = ((args.mix_bot_strength_min, args.mix_bot_strength_max, args.mix_bot_strength_step,

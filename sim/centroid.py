@@ -49,7 +49,11 @@ times its scale in ``info["reward_terms"]`` (scales in :data:`DEFAULT_SCALES`):
   = 0.25 m: rewards holding the centroid on the goal (0.85 at 0.1 m),
 - ``termination`` [10]: +1 on the last decision of a successful episode,
 - ``collision`` [-5]: ``dt *`` fraction of robots that came closer than
-  ``min_distance`` to another robot at any physics step of the decision,
+  ``min_distance + collision_margin`` to another robot at any physics step of
+  the decision (``collision_margin`` = 0 m by default; a margin makes the
+  penalty start before the constraint is broken, as the MPC plans with a
+  larger distance than it is judged by; success and the metrics still use
+  ``min_distance``),
 - ``action`` [-0.01]: ``dt *`` mean over robots of ``|a / a_max|^2``
   (normalised command, squared): a small effort penalty.
 
@@ -151,7 +155,8 @@ class CentroidEnv:
     ``cluster_radius`` m (None: 1 + 0.6 R), ``min_distance`` m (1.6),
     ``success_radius`` m (0.1), ``time_limit_s`` (45), ``settle_hold_s`` (None:
     run to the time limit), ``tracking_window_s`` (1.0), ``terminate_on_collision``,
-    ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
+    ``collision_margin`` m (0: how far beyond ``min_distance`` the collision
+    penalty starts), ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
     ``tracking_sigma`` m, ``record`` (keep snapshots for :meth:`render`).
     """
 
@@ -161,7 +166,8 @@ class CentroidEnv:
     def __init__(self, n_robots=(1, 6), seed=None, spawn_distance=(5.0, 15.0), spawn_separation=2.0,
                  cluster_radius=None, min_distance=1.6, success_radius=0.1, time_limit_s=45.0,
                  settle_hold_s=None, tracking_window_s=1.0, terminate_on_collision=False,
-                 comm_radius=None, reward_scales=None, tracking_sigma=0.25, record=True):
+                 collision_margin=0.0, comm_radius=None, reward_scales=None, tracking_sigma=0.25,
+                 record=True):
         self.robot_range = _count_range("n_robots", n_robots, 1, 16)
         try:
             lo, hi = float(spawn_distance[0]), float(spawn_distance[1])
@@ -174,6 +180,9 @@ class CentroidEnv:
                         ("tracking_sigma", tracking_sigma)):
             if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(collision_margin, (int, float, np.floating, np.integer))
+                and np.isfinite(collision_margin) and collision_margin >= 0):
+            raise ValueError(f"collision_margin must be a finite number >= 0 (m), got {collision_margin!r}")
         if not float(spawn_separation) >= float(min_distance):
             raise ValueError(f"spawn_separation must be >= min_distance={min_distance}, got {spawn_separation!r}")
         if settle_hold_s is not None and not float(settle_hold_s) > 0:
@@ -189,6 +198,7 @@ class CentroidEnv:
         self.time_limit_s = float(time_limit_s)
         self.settle_hold_s = None if settle_hold_s is None else float(settle_hold_s)
         self.tracking_window_s, self.terminate_on_collision = float(tracking_window_s), bool(terminate_on_collision)
+        self.collision_margin = float(collision_margin)
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.tracking_sigma, self.record = float(tracking_sigma), bool(record)
@@ -263,7 +273,9 @@ class CentroidEnv:
         w.clear_contacts()
         d_before = self.errors[-1]
         too_close = np.zeros(R, dtype=bool)
+        penalised = np.zeros(R, dtype=bool)             # closer than min_distance + collision_margin
         c_prev, lim2, dmin = self.centroid, self.min_distance ** 2, np.inf
+        pen2 = (self.min_distance + self.collision_margin) ** 2
         for _ in range(self.decimation):                # physics steps one by one: distances at 50 Hz
             w.step(1)
             c = w.robot_pos.mean(0)
@@ -272,6 +284,7 @@ class CentroidEnv:
             if R > 1:
                 dd = pair_sq_distances(w.robot_pos)
                 too_close |= (dd < lim2).any(1)
+                penalised |= (dd < pen2).any(1)
                 dmin = min(dmin, float(dd.min()))
         dmin = float(np.sqrt(dmin))
         self.min_dist = min(self.min_dist, dmin)
@@ -291,7 +304,7 @@ class CentroidEnv:
         truncated = (not terminated) and self.steps >= self.max_steps
         self.done = terminated or truncated
         success = inside and clean
-        terms = reward_terms(d_before, d, too_close, a, success and self.done, self.dt, self.scales,
+        terms = reward_terms(d_before, d, penalised, a, success and self.done, self.dt, self.scales,
                              self.tracking_sigma)
         r = float(sum(terms.values()))
         self.ep_return += r

@@ -142,6 +142,27 @@ def test_collision_term_and_counts_in_the_env():
     assert te.all() and not info["success"]                                # centroid on goal, but too close
 
 
+def test_collision_margin_penalises_before_the_constraint_but_is_not_a_collision():
+    """collision_margin moves where the penalty starts, not what counts as a collision or failure."""
+    still = np.zeros((2, 3))
+    env = cen(collision_margin=0.2)
+    env.reset_to([[-0.85, 0.0], [0.85, 0.0]], [0.0, 0.0], [0.0, 0.0])     # 1.7 m: inside 1.6 + 0.2 m
+    obs, r, te, tr, info = env.step(still)
+    assert info["reward_terms"]["collision"] == pytest.approx(-5.0 * 0.1)  # both robots penalised
+    assert not info["too_close"].any() and info["collisions"] == 0 and info["success"]
+    plain = cen()
+    plain.reset_to([[-0.85, 0.0], [0.85, 0.0]], [0.0, 0.0], [0.0, 0.0])
+    assert plain.step(still)[4]["reward_terms"]["collision"] == 0.0        # default margin 0: no penalty
+    env.reset_to([[-0.95, 0.0], [0.95, 0.0]], [0.0, 0.0], [0.0, 0.0])     # 1.9 m: outside the margin
+    assert env.step(still)[4]["reward_terms"]["collision"] == 0.0
+    ended = cen(collision_margin=0.2, terminate_on_collision=True)          # the margin never ends an episode
+    ended.reset_to([[-0.85, 0.0], [0.85, 0.0]], [0.0, 0.0], [0.0, 0.0])
+    assert not ended.step(still)[2].any()
+    for bad in (-0.1, float("nan"), "0.2", None):
+        with pytest.raises(ValueError, match="collision_margin"):
+            cen(collision_margin=bad)
+
+
 # ---- success, episode end, metrics --------------------------------------------------------
 def test_success_needs_centroid_within_0_1_m_at_the_end_and_no_collision():
     env = cen(time_limit_s=0.5)
