@@ -142,7 +142,7 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
     ``time.thread_time`` (this thread only): with more than one BLAS thread the workers' time is
     left out, so the breakdown is meant for OPENBLAS_NUM_THREADS=1 (this script's default)."""
     clock = time.thread_time
-    spent = {"sim": 0.0, "policy": 0.0, "update": 0.0, "linear": 0.0}
+    spent = {"sim": 0.0, "reset": 0.0, "policy": 0.0, "update": 0.0, "linear": 0.0}
     flops = [0.0]
     in_update = [False]
     widest = [(0, 0)]                        # (out, in) of the update's largest Linear weight
@@ -200,6 +200,7 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
     venv = make_venv(n_envs, seed)
     try:
         timed(venv, "step", "sim")
+        timed(venv, "reset", "reset")
         timed(ppo_mod.PPO, "act", "policy")
         timed(ppo_mod.PPO, "value", "policy")
         layers.Linear.forward, layers.Linear.backward, ppo_mod.PPO.update = fwd, bwd, update
@@ -221,20 +222,30 @@ def breakdown(n_envs, steps_per_env, iterations, seed):
     for _ in range(reps):
         a @ b
     mm = 2.0 * rows * in_dim * out_dim * reps / (clock() - t) / 1e9
-    other = total - spent["sim"] - spent["policy"] - spent["update"]
-    learner = total - spent["sim"]
+    other = total - spent["sim"] - spent["reset"] - spent["policy"] - spent["update"]
+    learner = total - spent["sim"] - spent["reset"]           # what training's agent-steps/s pays beside the sim
     print(f"where the CPU time of {iterations} training iterations goes (thread_time, one run, "
-          f"{s['agent_steps']:,} agent-steps, env reset included):")
+          f"{s['agent_steps']:,} agent-steps):")
     for label, v in (("simulation (VecEnv.step, incl. auto-resets)", spent["sim"]),
+                     ("first reset (left out of training's agent-steps/s)", spent["reset"]),
                      ("policy in the rollout (act, value)", spent["policy"]),
                      ("PPO update", spent["update"]),
                      ("  of which Linear layers' matrix products", spent["linear"]),
-                     ("trainer and the rest (storage, GAE, reset, logs)", other)):
+                     ("trainer and the rest (storage, GAE, logs)", other)):
         print(f"  {label:<50s} {v:7.2f} s  {100 * v / total:5.1f} %")
     print(f"  Linear layers in the update: {flops[0] / 1e9:.2f} GFLOP at {flops[0] / max(spent['linear'], 1e-9) / 1e9:.1f} "
           f"GFLOP/s; a plain float32 ({rows} x {in_dim}) @ ({in_dim} x {out_dim}) matmul here: {mm:.1f} GFLOP/s")
-    print(f"  learner (everything but the simulation) / simulation: {learner / max(spent['sim'], 1e-9):.2f}; "
+    sim_s = max(spent["sim"], 1e-9)
+    print(f"  learner (everything but the simulation and the first reset) / simulation: {learner / sim_s:.2f}; "
           f"training >= 0.6 x sim only needs <= {1 / 0.6 - 1:.2f}")
+    # Ceilings of training / sim only = sim / (sim + learner), from this run's figures: the
+    # update's Linear FLOPs cannot run faster than a plain matmul of its widest shape, and the
+    # rollout must run the policy once per decision, whatever the code around them does.
+    floor_update = flops[0] / 1e9 / max(mm, 1e-9)
+    for label, extra in ((f"the policy in the rollout + the update's {flops[0] / 1e9:.1f} GFLOP at "
+                          f"{mm:.0f} GFLOP/s ({floor_update:.2f} s), nothing else", spent["policy"] + floor_update),
+                         ("the policy in the rollout alone (no update at all)", spent["policy"])):
+        print(f"  ceiling of training / sim only if the learner cost only {label}: {sim_s / (sim_s + extra):.2f}")
     return spent
 
 
