@@ -218,3 +218,12 @@ python $R8D/centroid_table.py > $R8D/centroid_table.md
 # centroid_col50_s0's policy.npz is now checkpoints/centroid_gee.npz; the one shipped before is reports/centroid/previous_450/policy.npz
 python $R8D/centroid_failures.py $R8D/centroid_s0/checkpoint_it440.npz $R8D/centroid_s0/policy.npz checkpoints/centroid_gee.npz reports/centroid/previous_450/policy.npz > $R8D/centroid_failures.md   # checkpoint_it440: centroid_s0's checkpoint.npz copied at iteration 440
 multientity compare-mpc --update-reports --spread $R8D/centroid_col50_s1/policy.npz $R8D/centroid_col50_s2/policy.npz   # reports/centroid.md from the new checkpoints/centroid_gee.npz, the other two seeds beside it
+
+# ---- part 9 (session 10): a margin in the centroid's collision cost (learner.md "Round 9") ----
+R9D=reports/navigation/learner/round9
+C9="multientity train centroid --encoder gee --iterations 1000 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --collision-margin 0.2"
+for s in 0 1 2; do $C9 --seed $s --out runs/s10/centroid_m02_s$s; done
+# each final checkpoint against the MPC (copied to $R9D/<run>/compare_mpc.md):
+for s in 0 1 2; do multientity compare-mpc --checkpoint runs/s10/centroid_m02_s$s/policy.npz --scaling --no-gif --out runs/s10/cmp_centroid_m02_s$s; done
+python $R9D/centroid_recipes.py > $R9D/centroid_recipes.md
+python reports/navigation/learner/round8/centroid_failures.py $R9D/centroid_m02_s0/policy.npz $R9D/centroid_m02_s1/policy.npz $R9D/centroid_m02_s2/policy.npz > $R9D/centroid_failures.md

@@ -1,0 +1,66 @@
+"""The centroid recipes of rounds 8 and 9 side by side: the MPC comparison and the training curves, per seed.
+
+    python reports/navigation/learner/round9/centroid_recipes.py > reports/navigation/learner/round9/centroid_recipes.md
+
+Reads each run's ``compare_mpc.md`` (``multientity compare-mpc --checkpoint <run>/policy.npz --scaling
+--no-gif``: 10 trials of 15 s at 4 robots and at 10, the unseen count) and its ``progress.csv``
+(training success, sampled actions, the trainer's window of the last 100 episodes). Prints, per run,
+success, tracking error and the smallest pair distance at 4 and 10 robots and the training success
+every 200 iterations; then, per recipe with three seeds, min / median / max of the successes.
+"""
+
+import csv
+import pathlib
+import re
+import statistics
+
+HERE = pathlib.Path(__file__).resolve().parent
+ROUND8 = HERE.parent / "round8"
+RECIPES = (("collision -50 (round 8)", [ROUND8 / f"centroid_col50_s{s}" for s in range(3)]),
+           ("collision -50, penalty from 1.8 m (--collision-margin 0.2)", [HERE / f"centroid_m02_s{s}" for s in range(3)]))
+ROW = re.compile(r"^\| RL \(GEE\) \| (\d+)(?: \(unseen\))? \| (\d+)/(\d+) \| ([0-9.]+) ± ([0-9.]+) \|.*\| ([0-9.]+) \|$")
+
+
+def mpc_rows(path):
+    out = {}
+    for line in path.read_text().splitlines():
+        m = ROW.match(line)
+        if m:
+            R, ok, n, err, sd, dmin = m.groups()
+            out[int(R)] = (int(ok), int(n), float(err), float(sd), float(dmin))
+    return out
+
+
+def training(path):
+    with open(path) as f:
+        return {int(r["iteration"]): 100 * float(r["success_rate"]) for r in csv.DictReader(f) if r["success_rate"]}
+
+
+def main():
+    cols = list(range(200, 1001, 200))
+    print("Centroid recipes, 3 seeds each, final checkpoints (Beta mean); written by `centroid_recipes.py`.\n")
+    print("| recipe | seed | 4 robots: success | tracking (m) | min distance (m) | 10 robots (unseen): success | "
+          "tracking (m) | min distance (m) | training success at it " + " / ".join(map(str, cols)) + " (%) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    spread = []
+    for label, folders in RECIPES:
+        ok = {4: [], 10: []}
+        for k, folder in enumerate(folders):
+            r = mpc_rows(folder / "compare_mpc.md")
+            cells = []
+            for R in (4, 10):
+                s, n, err, sd, dmin = r[R]
+                ok[R].append(s)
+                cells += [f"{s}/{n}", f"{err:.4f} ± {sd:.4f}", f"{dmin:.3f}"]
+            tr = training(folder / "progress.csv")
+            cells.append(" / ".join(f"{tr[c]:.0f}" for c in cols))
+            print(f"| {label} | {k} (`{folder.parent.name}/{folder.name}`) | " + " | ".join(cells) + " |")
+        spread.append((label, ok))
+    print("\nSuccesses out of 10, min / median / max over the three seeds:\n")
+    for label, ok in spread:
+        print(f"- {label}: " + "; ".join(f"{R} robots {min(v)} / {statistics.median(v):g} / {max(v)}"
+                                         for R, v in ok.items()))
+
+
+if __name__ == "__main__":
+    main()

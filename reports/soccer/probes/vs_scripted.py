@@ -1,0 +1,43 @@
+"""Soccer policies against the scripted opponents only: still robots and the full-strength bot.
+
+    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/vs_scripted.py CKPT [CKPT ...] [--matches 200]
+
+For each checkpoint: ``--matches`` 3 v 3 matches against still robots and as many against the bot
+(strength 1), Beta mean, through ``multientity reproduce soccer``'s own ``play`` with its VecEnv seeded
+by ``--seed`` (that command's default 0), so the figures are those its rows would show. Prints a
+markdown table of wins, draws and losses with the Wilson 95 % interval of the win rate.
+"""
+
+import argparse
+import pathlib
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(ROOT))
+
+from multientity.cmd_reproduce_soccer import play, tally  # noqa: E402
+from rl import load_policy  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoints", nargs="+")
+    ap.add_argument("--matches", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the matches' VecEnv (reproduce soccer's default: 0)")
+    args = ap.parse_args()
+    print(f"3 v 3, Beta mean, {args.matches} matches per row (VecEnv seed {args.seed}); written by `vs_scripted.py`.\n")
+    print("| checkpoint | opponents | wins | draws | losses | win rate (95 %) |")
+    print("|---|---|---|---|---|---|")
+    for path in args.checkpoints:
+        policy = load_policy(path)
+        opts = policy.spec.get("extra", {}).get("env_options", {})
+        flags = (opts.get("observe_teammates", True), opts.get("observe_opponents", True))
+        for opp in ("still", "bot"):
+            t = tally(play((policy, flags), opp, args.matches, args.seed))
+            lo, hi = t["win_ci95"]
+            print(f"| `{path}` | {opp} | {t['win']} | {t['draw']} | {t['loss']} | "
+                  f"{t['win_rate']:.1%} [{lo:.1%}, {hi:.1%}] |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
