@@ -54,7 +54,13 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
         ax.plot(x, y, color=color, alpha=0.3, lw=0.8)
         ax.plot(x, smooth(y, window), color=color, lw=1.8, label=label)
         ax.set_title(title)
-    episodic(axes[0, 0], "return_mean", "team return (window mean)")
+    episodic(axes[0, 0], "return_mean", "team return (window mean)", label="return (undiscounted)")
+    unshaped = col.get("return_unshaped_mean", np.full(len(x), np.nan))
+    if np.any(np.isfinite(unshaped) & (np.abs(unshaped - col["return_mean"]) > 1e-12)):
+        # potential-based shaping telescopes only under discounting: undiscounted it pays distance, so show both
+        episodic(axes[0, 0], "return_unshaped_mean", "team return (window mean)", color="C1",
+                 label="without the potential-based shaping")
+        axes[0, 0].legend(fontsize=8)
     ax = axes[0, 1]
     episodic(ax, "success_rate", "success rate", label="training (window)")
     if np.isfinite(col.get("goal_fraction_mean", np.full(len(x), np.nan))).any():

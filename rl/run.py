@@ -33,12 +33,17 @@ from .ppo import PPO, PPOConfig, RolloutStorage
 # average over, not a running total. goal_fraction_mean: mean over the window
 # of goals_reached / n_goals (tasks whose episodes report them, else empty);
 # level_mean: mean curriculum level the episodes were played at; resumed: 1 on the
-# first iteration after a resume from a checkpoint, else empty.
+# first iteration after a resume from a checkpoint, else empty. return_unshaped_mean:
+# the window's mean of return minus the episode's potential-based shaping, for tasks
+# whose episodes report it as "shaping_return" (soccer's ball_approach), else empty.
+# Undiscounted, a potential-based term adds (1 - gamma) |Phi| every step, so a team
+# that keeps away from the ball raises return_mean; this column is free of that.
 CSV_FIELDS = ["iteration", "agent_steps", "env_steps", "time_s", "agent_steps_per_s", "episodes",
               "return_mean", "success_rate", "episode_length_mean", "surrogate_loss", "value_loss",
               "entropy", "kl", "clip_fraction", "explained_variance", "learning_rate", "grad_norm",
-              "goal_fraction_mean", "level_mean", "resumed"]
-WINDOW_FIELDS = ("return", "success", "length", "goal_fraction", "level")     # one ended episode
+              "goal_fraction_mean", "level_mean", "resumed", "return_unshaped_mean"]
+# one ended episode; "shaping_return" is NaN for tasks without it (and in checkpoints written before it)
+WINDOW_FIELDS = ("return", "success", "length", "goal_fraction", "level", "shaping_return")
 
 
 # ----------------------------------------------------------------------------
@@ -194,9 +199,11 @@ class Run:
         run.rng.bit_generator.state = spec["rng_state"]
         run.iteration, run.agent_steps, run.env_steps = spec["iteration"], spec["agent_steps"], spec["env_steps"]
         run.elapsed = spec.get("elapsed_s", 0.0)
-        for values in zip(*(arrays[f"window/{k}"] for k in WINDOW_FIELDS)):
+        n_window = len(arrays["window/return"])
+        for values in zip(*(arrays[f"window/{k}"] if f"window/{k}" in arrays else np.full(n_window, np.nan)
+                            for k in WINDOW_FIELDS)):
             run.window.append((float(values[0]), bool(values[1]), float(values[2]), float(values[3]),
-                               float(values[4])))
+                               float(values[4]), float(values[5])))
         if hasattr(venv, "load_trainer_state"):
             venv.attach_learner(run.ac, run.norm, run.low, run.high)      # the restored normaliser
             if "venv_trainer_state" not in spec:
@@ -251,7 +258,7 @@ class Run:
             arrays.update(self.scaler.state_dict())
         arrays.update({f"obs/{k}": v for k, v in self.obs.items()})
         w = list(self.window)
-        for j, (k, kind) in enumerate(zip(WINDOW_FIELDS, (float, bool, float, float, float))):
+        for j, (k, kind) in enumerate(zip(WINDOW_FIELDS, (float, bool, float, float, float, float))):
             arrays[f"window/{k}"] = np.array([x[j] for x in w], kind)
         sp = dict(self.spec(), rng_state=self.rng.bit_generator.state)
         if hasattr(self.venv, "trainer_state"):          # e.g. the self-play pool, its RNG and counters
@@ -284,6 +291,8 @@ class Run:
                "time_s": self.elapsed, "agent_steps_per_s": live_steps / seconds, "episodes": len(w),
                "return_mean": mean(0), "success_rate": mean(1), "episode_length_mean": mean(2),
                "goal_fraction_mean": mean(3), "level_mean": mean(4), "resumed": 1 if self.just_resumed else ""}
+        unshaped = [x[0] - x[5] for x in w if np.isfinite(x[5])]
+        row["return_unshaped_mean"] = float(np.mean(unshaped)) if unshaped else ""
         self.just_resumed = False
         row.update({k: stats[k] for k in ("surrogate_loss", "value_loss", "entropy", "kl", "clip_fraction",
                                           "explained_variance", "learning_rate", "grad_norm")})

@@ -146,7 +146,7 @@ def collect_rollout(venv, obs, ppo, storage, rng, norm=None, scaler=None, window
         for ep in info.get("episodes", ()) if window is not None else ():
             frac = ep["goals_reached"] / ep["n_goals"] if "goals_reached" in ep and "n_goals" in ep else np.nan
             window.append((float(ep["return"]), bool(ep["success"]), float(ep["length"]), float(frac),
-                           float(ep.get("level", np.nan))))
+                           float(ep.get("level", np.nan)), float(ep.get("shaping_return", np.nan))))
         steps_live += int(mask.sum())
         obs = next_obs
     last_mask = np.asarray(obs["agent_mask"], bool)

@@ -279,7 +279,7 @@ class SoccerEnv:
         self.side = "left" if side < 0 else "right"
         self.hist = np.repeat(w.robot_pos[None], self.H * self.stride + 1, axis=0)   # (T, R+O, 2) world, newest last
         self.cmd = np.zeros((self.n_agents + self.n_opponents, 3))                  # last commands, body frame
-        self.steps, self.ep_return, self.done, self.outcome = 0, 0.0, False, None
+        self.steps, self.ep_return, self.ep_shaping, self.done, self.outcome = 0, 0.0, 0.0, False, None
         self.completion_time_s, self.touches = float("nan"), np.zeros(self.n_agents + self.n_opponents, int)
         self._bot_seed = bot_seed
         if self.opponent_kind == "bot":
@@ -308,9 +308,11 @@ class SoccerEnv:
         return (self._obs() if observe else None, np.full(R, float(r[0])), np.full(R, bool(terminated[0])),
                 np.full(R, bool(truncated[0])), info)
 
-    def _end_step(self, reward, opponent_terms, result):
-        """Book the decision (reward, ``result`` +1 win / -1 loss / 0 none); returns truncated."""
+    def _end_step(self, reward, opponent_terms, result, shaping=0.0):
+        """Book the decision (reward, of it ``shaping`` from ``ball_approach``, ``result`` +1 win / -1 loss
+        / 0 none); returns truncated."""
         self.ep_return += reward
+        self.ep_shaping += shaping
         self.opponent_reward_terms = opponent_terms
         self.touches += self.world.contact_robot_ball
         truncated = result == 0 and self.steps >= self.max_steps
@@ -325,7 +327,8 @@ class SoccerEnv:
     def episode_metrics(self):
         """Metrics of the match so far (for ``info["episodes"]`` of the batch)."""
         R = self.n_agents
-        return {"return": self.ep_return, "length": self.steps, "success": self.outcome == "win",
+        return {"return": self.ep_return, "shaping_return": self.ep_shaping, "length": self.steps,
+                "success": self.outcome == "win",
                 "outcome": self.outcome, "completion_time_s": self.completion_time_s, "n_robots": R,
                 "n_opponents": self.n_opponents, "defend_side": self.side, "touches": int(self.touches[:R].sum()),
                 "opponent_touches": int(self.touches[R:].sum())}
@@ -512,5 +515,6 @@ def step_batch(envs, actions):
     reward = sum(terms.values())
     truncated = np.zeros(len(envs), bool)
     for e, env in enumerate(envs):
-        truncated[e] = env._end_step(float(reward[e]), {k: float(v[e]) for k, v in oterms.items()}, int(result[e]))
+        truncated[e] = env._end_step(float(reward[e]), {k: float(v[e]) for k, v in oterms.items()}, int(result[e]),
+                                     float(terms["ball_approach"][e]) if "ball_approach" in terms else 0.0)
     return reward, result != 0, truncated, terms

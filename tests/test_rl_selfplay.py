@@ -311,3 +311,31 @@ def test_refuses_other_tasks_and_a_snapshot_before_attach():
     sp = SelfPlayVecEnv(_venv())
     with pytest.raises(RuntimeError, match="attach_learner"):
         sp.reset()
+
+
+def test_return_unshaped_mean_leaves_the_ball_shaping_out_and_old_checkpoints_resume(tmp_path):
+    """progress.csv's return_unshaped_mean is the window's mean of return - shaping_return (soccer's
+    ball_approach, which undiscounted pays distance kept from the ball); a checkpoint written before
+    the window held shaping_return resumes, with that field NaN for its episodes."""
+    import csv
+    from rl.policy import save_checkpoint
+    venv = _venv(ball_shaping=1.0, opponent="still")
+    train(venv, tmp_path / "r", 2, CFG, NET, seed=0, verbose=False, plot=False)
+    _, spec, arrays = load_checkpoint(tmp_path / "r" / "checkpoint.npz")
+    ret, shaping = arrays["window/return"], arrays["window/shaping_return"]
+    assert len(ret) > 0 and np.all(np.isfinite(shaping)) and np.any(shaping != 0)
+    with open(tmp_path / "r" / "progress.csv") as f:
+        last = list(csv.DictReader(f))[-1]
+    assert float(last["return_unshaped_mean"]) == pytest.approx(float(np.mean(ret - shaping)), rel=1e-12)
+    assert float(last["return_mean"]) == pytest.approx(float(np.mean(ret)), rel=1e-12)
+    # the same checkpoint as an older trainer wrote it: no window/shaping_return
+    params, spec, arrays = load_checkpoint(tmp_path / "r" / "checkpoint.npz")
+    del arrays["window/shaping_return"]
+    save_checkpoint(tmp_path / "r" / "checkpoint.npz", params, spec, arrays)
+    with pytest.warns(UserWarning, match="fresh episodes"):
+        train(_venv(ball_shaping=1.0, opponent="still"), tmp_path / "r", 3, None, None, seed=0, resume=True,
+              verbose=False, plot=False)
+    _, _, arrays = load_checkpoint(tmp_path / "r" / "checkpoint.npz")
+    old = len(ret)
+    assert np.all(np.isnan(arrays["window/shaping_return"][:old]))
+    assert np.all(np.isfinite(arrays["window/shaping_return"][old:]))

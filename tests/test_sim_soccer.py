@@ -581,3 +581,39 @@ def test_behind_the_ball_potential_points_robots_round_to_the_side_away_from_the
     # the opponents attack x = +8: their point behind the ball is on the other side
     opp = np.array([[9.0, 9.0], [2.0 - BEHIND_BALL, 0.0]])
     assert ball_potential([env], [opp], ball)[1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_shaping_return_books_ball_approach_and_pays_distance_only_undiscounted():
+    """A team that stands still d m from the point behind a ball at rest: each decision pays
+    ball_approach = gamma Phi - Phi = (1 - gamma) d > 0, so the undiscounted sum (what return_mean logs)
+    grows as T (1 - gamma) d with the time kept away, while the discounted sum stays d (1 - gamma^T) < d;
+    the episode's ``shaping_return`` is that undiscounted sum and ``return`` minus it the paper's terms."""
+    from sim.soccer import behind_ball
+    gamma, scale = 0.99, 1.0
+    sums = {}
+    for dist in (3.0, 6.0):
+        env = soccer(n_robots=1, n_opponents=1, opponent="still", ball_shaping=scale, reward_gamma=gamma,
+                     time_limit_s=10.0, ball_shaping_point="behind")
+        env.reset_to([[0.0, 5.5]], [0.0], [[0.0, -5.5]], [0.0], [0.0, 0.0], defend_side="left")
+        q = behind_ball(env.world.ball_pos, env.attack_goal)
+        away = q + dist * (q - env.world.ball_pos) / np.linalg.norm(q - env.world.ball_pos)   # further behind
+        env.reset_to([away], [0.0], [[0.0, -5.5]], [0.0], [0.0, 0.0], defend_side="left")
+        plain, disc, other, k = 0.0, 0.0, 0.0, 0
+        while not env.done:
+            info = env.step(_zeros(env))[4]
+            plain += info["reward_terms"]["ball_approach"]
+            disc += gamma ** k * info["reward_terms"]["ball_approach"]
+            other += sum(v for t, v in info["reward_terms"].items() if t != "ball_approach")
+            k += 1
+        assert env.outcome == "draw" and k == 100
+        assert plain == pytest.approx(k * (1 - gamma) * dist, rel=1e-6)
+        assert disc == pytest.approx(dist * (1 - gamma ** k), rel=1e-6)
+        ep = env.episode_metrics()
+        assert ep["shaping_return"] == pytest.approx(plain, rel=1e-12)
+        assert ep["return"] - ep["shaping_return"] == pytest.approx(other, rel=1e-9, abs=1e-12)
+        sums[dist] = plain
+    assert sums[6.0] == pytest.approx(2 * sums[3.0], rel=1e-6)         # farther away: more logged return
+    env = soccer(n_robots=1, n_opponents=0, opponent="still")                     # shaping off: books zero
+    env.reset(seed=0)
+    env.step(_zeros(env))
+    assert env.episode_metrics()["shaping_return"] == 0.0
