@@ -1,11 +1,11 @@
-"""The training figures docs/soccer.md quotes for the mix probe, read from the runs' progress.csv.
+"""The training figures docs/soccer.md quotes for the self-play probes, read from the runs' progress.csv.
 
     python reports/soccer/probes/summary.py > reports/soccer/probes/summary.txt
 
 Per run: the iteration of its first training win, the iterations at which a snapshot joined the pool,
 the highest win rate against the pool (from 50 iterations after the start or
 the last join on, when its window holds enough matches), and every 200 iterations the win rates of the mix's windows
-(against the weakened bot and against still robots; ``mix_*`` columns, over the last 200 such matches).
+(against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches).
 With the bot curriculum, the iterations at which it raised the strength; each run's validation against
 the full-strength bot. The shipped unaware run (reports/soccer/runs/unaware) is printed beside them.
 """
@@ -19,6 +19,13 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "cur_aware_s0 (bot curriculum)": HERE / "cur_aware_s0",
         "cur_unaware_s0 (bot curriculum)": HERE / "cur_unaware_s0",
         "bot1_s0 (bots up to full strength, stopped at 1,117)": HERE / "bot1_s0_stopped",
+        "ft_aware_s0 (from the still-only run's iteration 600)": HERE / "ft_aware_s0",
+        "ft_aware_s1 (from the still-only run's iteration 600)": HERE / "ft_aware_s1",
+        "ft4k_aware_s0 (ft_aware_s0 with a 4,000-iteration schedule, stopped at 878)": HERE / "ft4k_aware_s0_stopped",
+        "ft_unaware_s0 (from the still-only run's iteration 600)": HERE / "ft_unaware_s0",
+        "ft_unaware_s1 (from the still-only run's iteration 600)": HERE / "ft_unaware_s1",
+        "ft_unaware_s0_from_mix_still (from the --mix-still run's iteration 600)":
+            HERE / "ft_unaware_s0_from_mix_still",
         "shipped unaware": HERE.parent / "runs" / "unaware"}
 
 
@@ -44,7 +51,7 @@ for name, folder in RUNS.items():
         for r in rows[199::200]:
             top = (f" (bot strength up to {num(r['mix_bot_strength_max']):.3g})"
                    if r.get("mix_bot_strength_max") not in (None, "") else "")
-            print(f"  iteration {r['iteration']:>4}: vs weakened bot win {num(r['mix_bot_win_rate']):.0%} "
+            print(f"  iteration {r['iteration']:>4}: vs the mix's bot win {num(r['mix_bot_win_rate']):.0%} "
                   f"loss {num(r['mix_bot_loss_rate']):.0%}{top}; vs still robots win "
                   f"{num(r['mix_still_win_rate']):.0%}")
         raised = [(r["iteration"], r["mix_bot_strength_max"]) for prev, r in zip(rows, rows[1:])
