@@ -218,9 +218,12 @@ print("pool after", iterations, "iterations:", [(e["id"], e["iteration"]) for e 
 # %% [markdown]
 # ## 5. The shipped policies
 #
-# `checkpoints/soccer_gee.npz` was trained with self-play, observing
-# teammates and opponents; `checkpoints/soccer_unaware.npz` with the same
-# budget, observing neither (the categories stay, empty). One match of the
+# `checkpoints/soccer_gee.npz` was trained against robots that stand still,
+# observing teammates and opponents; `checkpoints/soccer_unaware.npz` with the
+# same budget, observing neither (the categories stay, empty). Neither uses
+# self-play: with the seeds measured, every self-play recipe did worse
+# against still robots and against the bot (docs/soccer.md, "Results of the
+# shipped runs"). One match of the
 # aware policy against the scripted bot, then the study's numbers from
 # `reports/soccer/results.json` (regenerate with `multientity reproduce soccer`).
 

@@ -7,7 +7,7 @@ the highest win rate against the pool (from 50 iterations after the start or
 the last join on, when its window holds enough matches), and every 200 iterations the win rates of the mix's windows
 (against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches).
 With the bot curriculum, the iterations at which it raised the strength; each run's validation against
-the full-strength bot. The shipped unaware run (reports/soccer/runs/unaware) is printed beside them.
+the full-strength bot. The previously shipped unaware run (reports/soccer/previous_selfplay/unaware) is printed beside them.
 """
 
 import csv
@@ -26,7 +26,7 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "ft_unaware_s1 (from the still-only run's iteration 600)": HERE / "ft_unaware_s1",
         "ft_unaware_s0_from_mix_still (from the --mix-still run's iteration 600)":
             HERE / "ft_unaware_s0_from_mix_still",
-        "shipped unaware": HERE.parent / "runs" / "unaware"}
+        "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
 def num(x):
