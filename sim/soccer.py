@@ -83,6 +83,11 @@ the line from the attacked goal through the ball): where a robot must stand
 to push the ball towards that goal. With ``"ball"`` (the default) a robot
 that reaches the ball from the goal's side has nothing telling it to go
 round, and pushing the ball backwards costs ``ball_velocity`` reward.
+The ranking it keeps is that of the discounted return; undiscounted, each
+step adds ``(1 - gamma) |Phi'|``, so a match's plain sum grows with the time
+spent away from the ball. ``episode_metrics()["shaping_return"]`` is that
+plain sum of ``ball_approach`` (the trainer logs ``return_unshaped_mean``
+from it).
 """
 
 from __future__ import annotations
