@@ -74,10 +74,10 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
     if os.path.isfile(val):
         vrows = read_csv(val)
         if vrows and "success_rate" in vrows[0]:
-            selfplay = "pool_win_rate" in col       # soccer's validation: matches against the full-strength bot
+            vs_bot = "win_rate_bot" in vrows[0]      # soccer's validation: matches against the full-strength bot
             ax.plot([r["agent_steps"] / 1e6 for r in vrows], [r["success_rate"] for r in vrows], "o-",
                     color="C3", ms=4, lw=1,
-                    label="validation: win rate vs full-strength bot (Beta mean)" if selfplay else "validation (Beta mean)")
+                    label="validation: win rate vs full-strength bot (Beta mean)" if vs_bot else "validation (Beta mean)")
             smp = [r for r in vrows if np.isfinite(r.get("success_rate_sampled", np.nan))]
             if smp:
                 ax.plot([r["agent_steps"] / 1e6 for r in smp], [r["success_rate_sampled"] for r in smp], "s--",
