@@ -221,9 +221,8 @@ print("pool after", iterations, "iterations:", [(e["id"], e["iteration"]) for e 
 # `checkpoints/soccer_gee.npz` was trained against robots that stand still,
 # observing teammates and opponents; `checkpoints/soccer_unaware.npz` with the
 # same budget, observing neither (the categories stay, empty). Neither uses
-# self-play: with the seeds measured, every self-play recipe did worse
-# against still robots and against the bot (docs/soccer.md, "Results of the
-# shipped runs"). One match of the
+# self-play: no self-play recipe measured did better across seeds
+# (docs/soccer.md, "Results of the shipped runs"). One match of the
 # aware policy against the scripted bot, then the study's numbers from
 # `reports/soccer/results.json` (regenerate with `multientity reproduce soccer`).
 
