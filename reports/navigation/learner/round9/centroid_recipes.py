@@ -11,24 +11,16 @@ every 200 iterations; then, per recipe with three seeds, min / median / max of t
 
 import csv
 import pathlib
-import re
 import statistics
+import sys
 
 HERE = pathlib.Path(__file__).resolve().parent
 ROUND8 = HERE.parent / "round8"
+sys.path.insert(0, str(ROUND8))
+from centroid_table import rows as mpc_rows  # noqa: E402  (the RL rows of a compare_mpc.md)
+
 RECIPES = (("collision -50 (round 8)", [ROUND8 / f"centroid_col50_s{s}" for s in range(3)]),
            ("collision -50, penalty from 1.8 m (--collision-margin 0.2)", [HERE / f"centroid_m02_s{s}" for s in range(3)]))
-ROW = re.compile(r"^\| RL \(GEE\) \| (\d+)(?: \(unseen\))? \| (\d+)/(\d+) \| ([0-9.]+) ± ([0-9.]+) \|.*\| ([0-9.]+) \|$")
-
-
-def mpc_rows(path):
-    out = {}
-    for line in path.read_text().splitlines():
-        m = ROW.match(line)
-        if m:
-            R, ok, n, err, sd, dmin = m.groups()
-            out[int(R)] = (int(ok), int(n), float(err), float(sd), float(dmin))
-    return out
 
 
 def training(path):
