@@ -77,10 +77,12 @@ def _flags(aware):
     return {"observe_teammates": aware[0], "observe_opponents": aware[1]}
 
 
-def play(team, opponent, matches, seed):
+def play(team, opponent, matches, seed, deterministic=True):
     """Outcomes (list of 'win'/'draw'/'loss', team's side) of ``matches`` 3 v 3 matches.
 
-    team: (policy, aware flags); opponent: (policy, aware flags), or "bot" / "still"."""
+    team: (policy, aware flags); opponent: (policy, aware flags), or "bot" / "still".
+    deterministic: the team acts with the Beta mean (the report's rule), else it samples its actions
+    (generator seeded by ``seed``); a policy opponent always acts with the mean."""
     policy, aware = team
     kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware))
     if isinstance(opponent, str):
@@ -89,7 +91,7 @@ def play(team, opponent, matches, seed):
         kw.update(opponent=opponent[0], opponent_observe_teammates=opponent[1][0],
                   opponent_observe_opponents=opponent[1][1])
     venv = sim.make_vec("soccer", n_envs=matches, seed=seed, **kw)
-    return [e["outcome"] for e in evaluate(policy, venv)["first_episodes"]]
+    return [e["outcome"] for e in evaluate(policy, venv, deterministic, seed)["first_episodes"]]
 
 
 def play_all(pairings, matches, seed, jobs):

@@ -359,6 +359,24 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
+def test_soccer_play_sampled_actions_are_seeded_and_the_mean_is_the_default(monkeypatch):
+    """play(..., deterministic=False) samples the team's actions from a generator seeded by the
+    VecEnv seed: the same seed gives the same outcomes; the default is the Beta mean."""
+    from multientity import cmd_reproduce_soccer
+    from rl import load_policy
+    policy = load_policy(ROOT / "checkpoints" / "soccer_gee.npz")
+    team = (policy, (True, True))
+    calls, evaluate = [], cmd_reproduce_soccer.evaluate
+    monkeypatch.setattr(cmd_reproduce_soccer, "evaluate",
+                        lambda p, v, det, seed: calls.append((det, seed)) or evaluate(p, v, det, seed))
+    play = cmd_reproduce_soccer.play
+    assert play(team, "still", 3, 4) == play(team, "still", 3, 4, deterministic=True)
+    sampled = play(team, "still", 3, 4, deterministic=False)
+    assert sampled == play(team, "still", 3, 4, deterministic=False)
+    assert len(sampled) == 3 and set(sampled) <= {"win", "draw", "loss"}
+    assert calls == [(True, 4), (True, 4), (False, 4), (False, 4)]
+
+
 def test_reproduce_navigation_seed_spread_and_training_validation_of_a_final_checkpoint(tmp_path, capsys):
     """The navigation report's seed spread scores every <encoder>_s<seed>/policy.npz under --seed-runs
     (both settings, min / median / max), and a trainer's validation.csv is shown as the shipped run's

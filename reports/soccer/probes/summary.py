@@ -5,7 +5,9 @@
 Per run: the iteration of its first training win, the iterations at which a snapshot joined the pool,
 the highest win rate against the pool (from 50 iterations after the start or
 the last join on, when its window holds enough matches), and every 200 iterations the win rates of the mix's windows
-(against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches).
+(against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches)
+with the policy's entropy (nats).
+Runs against a fixed opponent (``--opponent bot``): their training win rate and entropy every 200 iterations.
 With the bot curriculum, the iterations at which it raised the strength; each run's validation against
 the full-strength bot. The previously shipped unaware run (reports/soccer/previous_selfplay/unaware) is printed beside them.
 """
@@ -26,6 +28,19 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "ft_unaware_s1 (from the still-only run's iteration 600)": HERE / "ft_unaware_s1",
         "ft_unaware_s0_from_mix_still (from the --mix-still run's iteration 600)":
             HERE / "ft_unaware_s0_from_mix_still",
+        "botmix_aware_s0 (still robots, then the bot 80 % / still 20 %; stopped at 1,469)":
+            HERE / "botmix_aware_s0_stopped",
+        "botmix_aware_s1 (likewise; stopped at 1,388)": HERE / "botmix_aware_s1_stopped",
+        "botmix_aware_s2 (likewise; stopped at 1,009)": HERE / "botmix_aware_s2_stopped",
+        "botmix_unaware_s0 (likewise; stopped at 1,125)": HERE / "botmix_unaware_s0_stopped",
+        "ent0_aware_s0 (botmix with --entropy-coef 0; stopped at 2,563)": HERE / "ent0_aware_s0_stopped",
+        "ent0_aware_s1 (botmix with --entropy-coef 0; stopped at 2,417)": HERE / "ent0_aware_s1_stopped",
+        "ent0_unaware_s0 (botmix with --entropy-coef 0; stopped at 789)": HERE / "ent0_unaware_s0_stopped",
+        "bot_ft_s0 (still robots, then the bot alone)": HERE / "bot_ft_s0",
+        "bot_ft_s1 (still robots, then the bot alone)": HERE / "bot_ft_s1",
+        "bot_ft_s2 (still robots, then the bot alone)": HERE / "bot_ft_s2",
+        "ent0_bot_ft_s0 (bot_ft_s0 with --entropy-coef 0)": HERE / "ent0_bot_ft_s0",
+        "ent0_bot_ft_s1 (bot_ft_s1 with --entropy-coef 0)": HERE / "ent0_bot_ft_s1",
         "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
@@ -34,7 +49,17 @@ def num(x):
 
 
 for name, folder in RUNS.items():
+    if not (folder / "progress.csv").is_file():
+        print(f"{name}: no progress.csv in {folder.relative_to(HERE.parents[2])} (not run yet)")
+        continue
     rows = list(csv.DictReader(open(folder / "progress.csv")))
+    if "snapshot_joined" not in rows[0]:   # a fixed opponent (--opponent bot / still): no pool, no mix
+        print(f"{name}: training win rate (last 100 episodes, 0-3 opponents) and policy entropy (nats) every 200 iterations: " + ", ".join(
+            f"{r['iteration']}: {num(r['success_rate']):.0%} {num(r['entropy']):.2f}" for r in rows[199::200]))
+        vrows = list(csv.DictReader(open(folder / "validation.csv")))
+        print("  validation vs the full-strength bot (20 matches each), win %: " + ", ".join(
+            f"{r['iteration']}: {100 * num(r['win_rate_bot']):.0f}" for r in vrows))
+        continue
     first = next((r["iteration"] for r in rows if num(r["success_rate"]) > 0), "never")
     joined = [r["iteration"] for r in rows if r["snapshot_joined"] == "1"]
     # the pool's window starts empty when a snapshot joins: skip the 50 iterations after each join
@@ -44,16 +69,16 @@ for name, folder in RUNS.items():
             last = int(r["iteration"])
         if int(r["iteration"]) - last >= 50 and not math.isnan(num(r["pool_win_rate"])):
             settled.append(num(r["pool_win_rate"]))
-    best = max(settled)
+    best = f"{max(settled):.1%}" if settled else "- (the pool never played: the mix takes every match)"
     print(f"{name}: first training win at iteration {first}; snapshots joined at {joined or 'none'}; "
-          f"highest win rate against the pool {best:.1%}")
+          f"highest win rate against the pool {best}")
     if "mix_bot_win_rate" in rows[0]:
         for r in rows[199::200]:
             top = (f" (bot strength up to {num(r['mix_bot_strength_max']):.3g})"
                    if r.get("mix_bot_strength_max") not in (None, "") else "")
             print(f"  iteration {r['iteration']:>4}: vs the mix's bot win {num(r['mix_bot_win_rate']):.0%} "
                   f"loss {num(r['mix_bot_loss_rate']):.0%}{top}; vs still robots win "
-                  f"{num(r['mix_still_win_rate']):.0%}")
+                  f"{num(r['mix_still_win_rate']):.0%}; policy entropy {num(r['entropy']):.2f} nats")
         raised = [(r["iteration"], r["mix_bot_strength_max"]) for prev, r in zip(rows, rows[1:])
                   if r.get("mix_bot_strength_max") not in (None, "")
                   and r["mix_bot_strength_max"] != prev["mix_bot_strength_max"]]
