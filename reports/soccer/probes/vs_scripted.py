@@ -3,9 +3,10 @@
     OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/vs_scripted.py CKPT [CKPT ...] [--matches 200] [--sampled]
 
 For each checkpoint: ``--matches`` 3 v 3 matches against still robots and as many against the bot
-(strength 1), Beta mean (``--sampled``: actions sampled from the Beta, as in training), through ``multientity reproduce soccer``'s own ``play`` with its VecEnv seeded
-by ``--seed`` (that command's default 0), so the figures are those its rows would show. Prints a
-markdown table of wins, draws and losses with the Wilson 95 % interval of the win rate.
+(strength 1), Beta mean (``--sampled``: actions sampled from the Beta, as in training), through
+``multientity reproduce soccer``'s own ``play`` with its VecEnv seeded by ``--seed`` (that command's
+default 0), so the figures are those its rows would show. Prints a markdown table of wins, draws and
+losses with the Wilson 95 % interval of the win rate.
 """
 
 import argparse
