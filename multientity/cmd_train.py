@@ -252,18 +252,23 @@ def packing_validation(env_options: dict, episodes: int, seed: int):
 
 
 def soccer_validation(env_options: dict, episodes: int, seed: int):
-    """Policy -> win / draw / loss rates (``success_rate`` is the win rate) of 3 robots against the
-    scripted bot's 3 (the fixed yardstick of self-play), the first match of each env of a VecEnv
-    of ``episodes`` envs seeded ``seed``, Beta-mean actions."""
+    """Policy -> win / draw / loss rates of 3 robots against the scripted bot's 3 (the fixed
+    yardstick of self-play; ``success_rate`` is that win rate) and against 3 still robots
+    (``..._rate_still``: training's own success mixes team sizes, so it can hide a policy that
+    wins only with fewer robots), the first match of each env of a VecEnv of ``episodes`` envs
+    seeded ``seed``, Beta-mean actions."""
     if episodes < 1:
         raise ValueError(f"--validate-episodes must be >= 1, got {episodes}")
     kw = {k: v for k, v in env_options.items() if k not in ("n_robots", "n_opponents", "opponent")}
-    kw.update(n_robots=3, n_opponents=3, opponent="bot")
+    kw.update(n_robots=3, n_opponents=3)
 
     def validate(policy):
-        venv = sim.make_vec("soccer", n_envs=episodes, seed=seed, record=False, **kw)
-        eps = evaluate(policy, venv)["first_episodes"]
-        rates = {f"{o}_rate_bot": float(np.mean([e["outcome"] == o for e in eps])) for o in ("win", "draw", "loss")}
+        rates = {}
+        for opponent in ("bot", "still"):
+            venv = sim.make_vec("soccer", n_envs=episodes, seed=seed, record=False, opponent=opponent, **kw)
+            eps = evaluate(policy, venv)["first_episodes"]
+            rates.update({f"{o}_rate_{opponent}": float(np.mean([e["outcome"] == o for e in eps]))
+                          for o in ("win", "draw", "loss")})
         return dict(success_rate=rates["win_rate_bot"], **rates)
     return validate
 

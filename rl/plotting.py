@@ -82,6 +82,10 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
             if smp:
                 ax.plot([r["agent_steps"] / 1e6 for r in smp], [r["success_rate_sampled"] for r in smp], "s--",
                         color="C4", ms=3, lw=1, label="validation (sampled)")
+            still = [r for r in vrows if np.isfinite(r.get("win_rate_still", np.nan))]
+            if still:               # soccer: 3 v 3 against still robots
+                ax.plot([r["agent_steps"] / 1e6 for r in still], [r["win_rate_still"] for r in still], "v-.",
+                        color="C8", ms=3, lw=1, label="validation: win rate vs still robots, 3 v 3 (Beta mean)")
             demo = [r for r in vrows if np.isfinite(r.get("demo_success_rate", np.nan))]
             if demo:                # navigation: the demo's setting (3 robots, 5 goals, open terrain)
                 ax.plot([r["agent_steps"] / 1e6 for r in demo], [r["demo_success_rate"] for r in demo], "^-.",

@@ -268,6 +268,8 @@ def test_train_soccer_self_play_logs_the_pool_and_validates_against_the_bot(tmp_
     val = list(csv.DictReader(open(out / "validation.csv")))
     rates = [float(val[0][f"{o}_rate_bot"]) for o in ("win", "draw", "loss")]
     assert sum(rates) == pytest.approx(1.0) and float(val[0]["success_rate"]) == rates[0]
+    still = [float(val[0][f"{o}_rate_still"]) for o in ("win", "draw", "loss")]   # 3 v 3 against still robots
+    assert sum(still) == pytest.approx(1.0)
     opts = json.loads((out / "run.json").read_text())["env_options"]
     assert opts["n_opponents"] == [0, 3] and "opponent" not in opts
     # the unaware ablation stores its flags; a fixed opponent is an env option
