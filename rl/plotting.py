@@ -78,18 +78,17 @@ def plot_learning_curves(csv_path, png_path, min_episodes: int = 10) -> str:
             ax.plot([r["agent_steps"] / 1e6 for r in vrows], [r["success_rate"] for r in vrows], "o-",
                     color="C3", ms=4, lw=1,
                     label="validation: win rate vs full-strength bot (Beta mean)" if vs_bot else "validation (Beta mean)")
-            smp = [r for r in vrows if np.isfinite(r.get("success_rate_sampled", np.nan))]
-            if smp:
-                ax.plot([r["agent_steps"] / 1e6 for r in smp], [r["success_rate_sampled"] for r in smp], "s--",
-                        color="C4", ms=3, lw=1, label="validation (sampled)")
-            still = [r for r in vrows if np.isfinite(r.get("win_rate_still", np.nan))]
-            if still:               # soccer: 3 v 3 against still robots
-                ax.plot([r["agent_steps"] / 1e6 for r in still], [r["win_rate_still"] for r in still], "v-.",
-                        color="C8", ms=3, lw=1, label="validation: win rate vs still robots, 3 v 3 (Beta mean)")
-            demo = [r for r in vrows if np.isfinite(r.get("demo_success_rate", np.nan))]
-            if demo:                # navigation: the demo's setting (3 robots, 5 goals, open terrain)
-                ax.plot([r["agent_steps"] / 1e6 for r in demo], [r["demo_success_rate"] for r in demo], "^-.",
-                        color="C5", ms=3, lw=1, label="validation, demo setting (Beta mean)")
+            # further validation columns, drawn where a row has them
+            for key, fmt, color, label in (
+                    ("success_rate_sampled", "s--", "C4", "validation (sampled)"),
+                    # soccer: 3 v 3 against still robots
+                    ("win_rate_still", "v-.", "C8", "validation: win rate vs still robots, 3 v 3 (Beta mean)"),
+                    # navigation: the demo's setting (3 robots, 5 goals, open terrain)
+                    ("demo_success_rate", "^-.", "C5", "validation, demo setting (Beta mean)")):
+                pts = [r for r in vrows if np.isfinite(r.get(key, np.nan))]
+                if pts:
+                    ax.plot([r["agent_steps"] / 1e6 for r in pts], [r[key] for r in pts], fmt,
+                            color=color, ms=3, lw=1, label=label)
     ax.set_ylim(-0.02, 1.02)
     if np.isfinite(col.get("level_mean", np.full(len(x), np.nan))).any():
         lv = ax.twinx()

@@ -8,6 +8,7 @@ the last join on, when its window holds enough matches), and every 200 iteration
 (against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches)
 with the policy's entropy (nats).
 Runs against a fixed opponent (``--opponent bot``): their training win rate and entropy every 200 iterations.
+A ``*_stopped`` run's label ends with the iteration it was stopped at (its last row).
 With the bot curriculum, the iterations at which it raised the strength; each run's validation against
 the full-strength bot. The previously shipped unaware run (reports/soccer/previous_selfplay/unaware) is printed beside them.
 """
@@ -20,22 +21,22 @@ HERE = pathlib.Path(__file__).resolve().parent
 RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_unaware_s0",
         "cur_aware_s0 (bot curriculum)": HERE / "cur_aware_s0",
         "cur_unaware_s0 (bot curriculum)": HERE / "cur_unaware_s0",
-        "bot1_s0 (bots up to full strength, stopped at 1,117)": HERE / "bot1_s0_stopped",
+        "bot1_s0 (bots up to full strength)": HERE / "bot1_s0_stopped",
         "ft_aware_s0 (from the still-only run's iteration 600)": HERE / "ft_aware_s0",
         "ft_aware_s1 (from the still-only run's iteration 600)": HERE / "ft_aware_s1",
-        "ft4k_aware_s0 (ft_aware_s0 with a 4,000-iteration schedule, stopped at 878)": HERE / "ft4k_aware_s0_stopped",
+        "ft4k_aware_s0 (ft_aware_s0 with a 4,000-iteration schedule)": HERE / "ft4k_aware_s0_stopped",
         "ft_unaware_s0 (from the still-only run's iteration 600)": HERE / "ft_unaware_s0",
         "ft_unaware_s1 (from the still-only run's iteration 600)": HERE / "ft_unaware_s1",
         "ft_unaware_s0_from_mix_still (from the --mix-still run's iteration 600)":
             HERE / "ft_unaware_s0_from_mix_still",
-        "botmix_aware_s0 (still robots, then the bot 80 % / still 20 %; stopped at 1,469)":
+        "botmix_aware_s0 (still robots, then the bot 80 % / still 20 %)":
             HERE / "botmix_aware_s0_stopped",
-        "botmix_aware_s1 (likewise; stopped at 1,388)": HERE / "botmix_aware_s1_stopped",
-        "botmix_aware_s2 (likewise; stopped at 1,009)": HERE / "botmix_aware_s2_stopped",
-        "botmix_unaware_s0 (likewise; stopped at 1,125)": HERE / "botmix_unaware_s0_stopped",
-        "ent0_aware_s0 (botmix with --entropy-coef 0; stopped at 2,563)": HERE / "ent0_aware_s0_stopped",
-        "ent0_aware_s1 (botmix with --entropy-coef 0; stopped at 2,417)": HERE / "ent0_aware_s1_stopped",
-        "ent0_unaware_s0 (botmix with --entropy-coef 0; stopped at 789)": HERE / "ent0_unaware_s0_stopped",
+        "botmix_aware_s1 (likewise)": HERE / "botmix_aware_s1_stopped",
+        "botmix_aware_s2 (likewise)": HERE / "botmix_aware_s2_stopped",
+        "botmix_unaware_s0 (likewise)": HERE / "botmix_unaware_s0_stopped",
+        "ent0_aware_s0 (botmix with --entropy-coef 0)": HERE / "ent0_aware_s0_stopped",
+        "ent0_aware_s1 (botmix with --entropy-coef 0)": HERE / "ent0_aware_s1_stopped",
+        "ent0_unaware_s0 (botmix with --entropy-coef 0)": HERE / "ent0_unaware_s0_stopped",
         "bot_ft_s0 (still robots, then the bot alone)": HERE / "bot_ft_s0",
         "bot_ft_s1 (still robots, then the bot alone)": HERE / "bot_ft_s1",
         "bot_ft_s2 (still robots, then the bot alone)": HERE / "bot_ft_s2",
@@ -48,17 +49,23 @@ def num(x):
     return float(x) if x not in ("", None) else math.nan
 
 
-for name, folder in RUNS.items():
-    if not (folder / "progress.csv").is_file():
-        print(f"{name}: no progress.csv in {folder.relative_to(HERE.parents[2])} (not run yet)")
-        continue
-    rows = list(csv.DictReader(open(folder / "progress.csv")))
-    if "snapshot_joined" not in rows[0]:   # a fixed opponent (--opponent bot / still): no pool, no mix
-        print(f"{name}: training win rate (last 100 episodes, 0-3 opponents) and policy entropy (nats) every 200 iterations: " + ", ".join(
-            f"{r['iteration']}: {num(r['success_rate']):.0%} {num(r['entropy']):.2f}" for r in rows[199::200]))
-        vrows = list(csv.DictReader(open(folder / "validation.csv")))
+def print_validation(folder):
+    val = folder / "validation.csv"
+    if val.is_file():
+        vrows = list(csv.DictReader(open(val)))
         print("  validation vs the full-strength bot (20 matches each), win %: " + ", ".join(
             f"{r['iteration']}: {100 * num(r['win_rate_bot']):.0f}" for r in vrows))
+
+
+for name, folder in RUNS.items():
+    rows = list(csv.DictReader(open(folder / "progress.csv")))
+    if folder.name.endswith("_stopped"):     # the iteration it was stopped at: its last row
+        name = f"{name[:-1]}, stopped at {int(rows[-1]['iteration']):,})"
+    if "snapshot_joined" not in rows[0]:   # a fixed opponent (--opponent bot / still): no pool, no mix
+        print(f"{name}: training win rate (last 100 episodes, 0-3 opponents) and policy entropy (nats) every "
+              "200 iterations: " + ", ".join(
+                  f"{r['iteration']}: {num(r['success_rate']):.0%} {num(r['entropy']):.2f}" for r in rows[199::200]))
+        print_validation(folder)
         continue
     first = next((r["iteration"] for r in rows if num(r["success_rate"]) > 0), "never")
     joined = [r["iteration"] for r in rows if r["snapshot_joined"] == "1"]
@@ -85,8 +92,4 @@ for name, folder in RUNS.items():
         if raised:
             print("  the bot curriculum raised the strength at (iteration, new top): " + ", ".join(
                 f"({i}, {num(v):.3g})" for i, v in raised))
-    val = folder / "validation.csv"
-    if val.is_file():
-        vrows = list(csv.DictReader(open(val)))
-        print("  validation vs the full-strength bot (20 matches each), win %: " + ", ".join(
-            f"{r['iteration']}: {100 * num(r['win_rate_bot']):.0f}" for r in vrows))
+    print_validation(folder)
