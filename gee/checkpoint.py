@@ -18,7 +18,9 @@ import importlib.metadata
 import json
 import os
 import pathlib
+import signal
 import tempfile
+import threading
 import zipfile
 from typing import Mapping
 
@@ -60,6 +62,32 @@ def default_file_mode() -> int:
 
 
 @contextlib.contextmanager
+def sigint_held():
+    """Hold a Ctrl-C (SIGINT) until the block ends, then raise ``KeyboardInterrupt``.
+
+    A KeyboardInterrupt raised inside ``np.savez`` leaves its zip file with an
+    open member; closing it then raises ``ValueError`` ("Can't close the ZIP
+    file while there is an open writing handle"), which replaces the interrupt,
+    so the user sees an error instead of "interrupted". Holding the signal for
+    the few milliseconds of a write lets the file be finished and renamed
+    first. Only the main thread can install handlers, and only Python's default
+    handler is replaced: an ignored SIGINT or a caller's own handler is kept.
+    """
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:                       # only after a clean block: an exception from it wins
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def atomic_path(path, suffix: str = ""):
     """The project's one atomic file writer: ``with atomic_path(p) as tmp:`` write ``tmp``.
 
@@ -70,19 +98,21 @@ def atomic_path(path, suffix: str = ""):
     over ``path`` in one step, so readers see the old file or the new one,
     never a partial one. On an exception the temporary file is removed and the
     exception propagates. The name is unique (``mkstemp``): two writers of the
-    same file never share a temporary file.
+    same file never share a temporary file. A Ctrl-C during the write is held
+    until the file is in place (:func:`sigint_held`).
     """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield tmp
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with sigint_held():
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix, dir=path.parent)
+        os.close(fd)
+        try:
+            yield tmp
+            os.chmod(tmp, default_file_mode())
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
 
 
 def write_text_atomic(path, text: str) -> pathlib.Path:

@@ -180,3 +180,38 @@ def test_atomic_path_keeps_the_old_file_on_failure_and_leaves_no_temporary_file(
             open(p, "w").close()
     write_json_atomic(tmp_path / "x.json", {"a": [1, 2]})
     assert json.loads((tmp_path / "x.json").read_text()) == {"a": [1, 2]}
+
+
+def test_ctrl_c_during_a_checkpoint_write_is_raised_after_the_file_is_in_place(tmp_path):
+    """A SIGINT that lands inside np.savez used to surface as zipfile's ValueError (exit 2,
+    'Can't close the ZIP file ...'); it is now held until the rename, then raised as itself."""
+    import signal
+    from gee.checkpoint import atomic_path, sigint_held
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)   # as in a terminal
+    try:
+        path = tmp_path / "c.npz"
+        with pytest.raises(KeyboardInterrupt):
+            with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
+                with zipfile.ZipFile(f, "w") as z, z.open("a.npy", "w") as member:
+                    member.write(b"first half")
+                    os.kill(os.getpid(), signal.SIGINT)                    # mid-member
+                    member.write(b", second half")
+        with zipfile.ZipFile(path) as z:
+            assert z.read("a.npy") == b"first half, second half"          # finished and renamed
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["c.npz"]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # handler restored
+        # an exception from the block wins over a held Ctrl-C; without one, nothing is raised
+        with pytest.raises(RuntimeError, match="boom"):
+            with sigint_held():
+                os.kill(os.getpid(), signal.SIGINT)
+                raise RuntimeError("boom")
+        with sigint_held():
+            pass
+        # a caller's own handler (or an ignored SIGINT) is left alone
+        seen = []
+        signal.signal(signal.SIGINT, lambda s, f: seen.append(s))
+        with sigint_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            assert seen == [signal.SIGINT]
+    finally:
+        signal.signal(signal.SIGINT, previous)
