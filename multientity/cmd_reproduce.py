@@ -64,10 +64,10 @@ def _navigation_arguments(parser):
                         help="folder with <encoder>_progress.csv training logs")
     parser.add_argument("--gee-run", default=None,
                         help="the training run --gee is the final checkpoint of (e.g. "
-                             "reports/navigation/seed_runs/gee_s0): its progress.csv, validation.csv and run.json "
+                             "reports/navigation/seed_runs_stage2/gee_s0): its progress.csv, validation.csv and run.json "
                              "stand in for <logs>/gee_*, and in the seed spread --gee stands in for its policy.npz; "
                              "default none: the shipped GEE policy is a best snapshot with its logs in <logs>")
-    parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs"),
+    parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs_stage2"),
                         help="folder of training runs <encoder>_s<seed>/, each with its final policy.npz, for the "
                              "seed spread ('' skips it)")
     parser.add_argument("--out", default=None,
@@ -350,6 +350,12 @@ def _training_section(args):
         L.append(f"| {name} | {tr['iterations']} | {tr['time_min']:.1f} | {tr['agent_steps']:,} | "
                  f"{tr['agent_steps_per_s']:.0f} | {100 * tr['final_train_success']:.1f} % | {first} |")
     where = {name: _log(args, name, "run") for name in ("gee", "concat")}
+    for name, p in where.items():         # a run that continued another policy: its row covers only itself
+        init = json.loads(p.read_text()).get("settings", {}).get("init_policy") if p.is_file() else None
+        if init:
+            L += ["", f"The {name} run started from the parameters of `{init}` (`--init-policy`, as that path "
+                  "was when the run started), so its row covers this run only, not the training of that "
+                  "policy; the run's folder says where that training is."]
     return L + ["", "Training commands and settings: " + "; ".join(
                 f"{name} `{checkout_relative(p)}` (learning curves beside it)" for name, p in where.items())
                 + ". Reward shaping of the shipped policies: "

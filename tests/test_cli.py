@@ -462,3 +462,24 @@ def test_resume_refuses_a_new_option_the_older_run_never_had(tmp_path, capsys):
     assert "contradict" in err and "--curriculum-replay True (the run has None)" in err
     assert cli.main(["train", "navigation", "--iterations", "2", "--resume", "--out", str(out)]) == 0
     capsys.readouterr()
+
+
+def test_reproduce_navigation_says_when_the_shipped_run_started_from_another_policy(tmp_path):
+    """A two-stage recipe: the "Time to train" row reads the second stage's log only, so the section
+    says which policy that run started from; a run from a fresh init gets no such line."""
+    import argparse
+    import json
+    from multientity import cmd_reproduce
+    run = tmp_path / "gee_s0"
+    run.mkdir()
+    (run / "progress.csv").write_text("iteration,agent_steps,time_s,episodes,success_rate\n300,730000,600,100,0.8\n")
+    settings = {"init_policy": "reports/navigation/seed_runs/gee_s0/policy.npz"}
+    (run / "run.json").write_text(json.dumps({"settings": settings}))
+    ckpt = str(ROOT / "checkpoints" / "navigation_gee.npz")
+    args = argparse.Namespace(logs=str(tmp_path / "none"), gee_run=str(run), concat_run=None, gee=ckpt, concat=ckpt)
+    text = "\n".join(cmd_reproduce._training_section(args))
+    assert "| gee | 300 |" in text
+    assert "The gee run started from the parameters of `reports/navigation/seed_runs/gee_s0/policy.npz`" in text
+    assert "concat run started" not in text
+    (run / "run.json").write_text(json.dumps({"settings": {"init_policy": None}}))
+    assert "started from the parameters" not in "\n".join(cmd_reproduce._training_section(args))
