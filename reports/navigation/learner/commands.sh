@@ -227,3 +227,51 @@ for s in 0 1 2; do $C9 --seed $s --out runs/s10/centroid_m02_s$s; done
 for s in 0 1 2; do multientity compare-mpc --checkpoint runs/s10/centroid_m02_s$s/policy.npz --scaling --no-gif --out runs/s10/cmp_centroid_m02_s$s; done
 python $R9D/centroid_recipes.py > $R9D/centroid_recipes.md
 python reports/navigation/learner/round8/centroid_failures.py $R9D/centroid_m02_s0/policy.npz $R9D/centroid_m02_s1/policy.npz $R9D/centroid_m02_s2/policy.npz > $R9D/centroid_failures.md
+
+# ---- round 10 (session 14): a second stage from round 5's final checkpoints (learner.md "Round 10") ----
+# 300 more iterations from each round-5 seed's final policy (--init-policy: the parameters, a fresh optimizer
+# and curriculum), linear lr 1e-4 -> 0, validation every 50; the reward form, the goal range and gamma vary.
+R10="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 50 --iterations 300 --schedule linear --learning-rate 1e-4 --curriculum-replay"
+# (round 5 seed 0's final policy was checkpoints/navigation_gee.npz when these ran; it is now kept in seed_runs/gee_s0)
+INIT0=reports/navigation/seed_runs/gee_s0/policy.npz; INIT1=reports/navigation/seed_runs/gee_s1/policy.npz; INIT2=reports/navigation/seed_runs/gee_s2/policy.npz
+for s in 0 1 2; do
+  init=INIT$s
+  $R10 --reward-form paper --seed $s --init-policy ${!init} --out runs/s14/ft_paper_s$s                  # control: the same reward
+  $R10 --reward-form potential --seed $s --init-policy ${!init} --out runs/s14/ft_potential_s$s
+  $R10 --reward-form complete --seed $s --init-policy ${!init} --out runs/s14/ft_complete_s$s
+  $R10 --reward-form paper --goals 1-5 --seed $s --init-policy ${!init} --out runs/s14/ft_paper_g15_s$s
+  $R10 --reward-form potential --goals 1-5 --seed $s --init-policy ${!init} --out runs/s14/ft_potential_g15_s$s
+  $R10 --reward-form potential --gamma 0.995 --seed $s --init-policy ${!init} --out runs/s14/ft_potential_gam995_s$s
+  $R10 --reward-form potential --gamma 0.998 --seed $s --init-policy ${!init} --out runs/s14/ft_potential_gam998_s$s
+done
+# the final checkpoints: cross-corridor test (200 episodes) and the demo's setting (100, seeds 0-99):
+R10D=reports/navigation/learner/round10
+python $R10D/finals.py "round 5 (2,000 its, the table's form)=$INIT0,reports/navigation/seed_runs/gee_s1,reports/navigation/seed_runs/gee_s2" \
+  "+300 its, the table's form=runs/s14/ft_paper_s0,runs/s14/ft_paper_s1,runs/s14/ft_paper_s2" \
+  "+300 its, potential=runs/s14/ft_potential_s0,runs/s14/ft_potential_s1,runs/s14/ft_potential_s2" \
+  "+300 its, complete=runs/s14/ft_complete_s0,runs/s14/ft_complete_s1,runs/s14/ft_complete_s2" \
+  "+300 its, the table's form, goals 1-5=runs/s14/ft_paper_g15_s0,runs/s14/ft_paper_g15_s1,runs/s14/ft_paper_g15_s2" \
+  "+300 its, potential, goals 1-5=runs/s14/ft_potential_g15_s0,runs/s14/ft_potential_g15_s1,runs/s14/ft_potential_g15_s2" \
+  "+300 its, potential, gamma 0.995=runs/s14/ft_potential_gam995_s0,runs/s14/ft_potential_gam995_s1,runs/s14/ft_potential_gam995_s2" \
+  "+300 its, potential, gamma 0.998=runs/s14/ft_potential_gam998_s0,runs/s14/ft_potential_gam998_s1,runs/s14/ft_potential_gam998_s2" \
+  > $R10D/finals.md
+# where the demo setting's failures go (per failed episode: goals reached, last touch, nearest robot to the open goal):
+for p in $INIT0 reports/navigation/seed_runs/gee_s1/policy.npz runs/s14/ft_potential_s0/policy.npz runs/s14/ft_potential_gam995_s0/policy.npz \
+         runs/s14/ft_potential_s1/policy.npz runs/s14/ft_potential_gam995_s1/policy.npz; do
+  python $R10D/demo_failures.py $p; done > $R10D/demo_failures.txt
+# the same final checkpoints on 200 demo-setting episodes that chose no recipe (seeds 2000-2199):
+python $R10D/finals.py --demo-only --demo-seed 2000 --demo-episodes 200 \
+  "round 5=$INIT0,reports/navigation/seed_runs/gee_s1,reports/navigation/seed_runs/gee_s2" \
+  "+300 its, potential=runs/s14/ft_potential_s0,runs/s14/ft_potential_s1,runs/s14/ft_potential_s2" \
+  "+300 its, potential, gamma 0.995=runs/s14/ft_potential_gam995_s0,runs/s14/ft_potential_gam995_s1,runs/s14/ft_potential_gam995_s2" \
+  > $R10D/finals_heldout.md
+# validation over the 300 iterations, per recipe (cross-corridor and the demo's setting, 50 episodes each):
+A=(); for r in paper potential complete paper_g15 potential_g15 potential_gam995 potential_gam998; do
+  A+=("$r=$R10D/ft_${r}_s0,$R10D/ft_${r}_s1,$R10D/ft_${r}_s2"); done
+for m in success_rate demo_success_rate; do
+  multientity compare-runs "${A[@]}" --metric $m --training-at 100,200,300 --out $R10D/recipes_$m.md; done
+# shipped: the gamma-0.995 stage of seed 0 (seed 0 as in every round; the recipe chosen on the tables above)
+cp runs/s14/ft_potential_gam995_s0/policy.npz checkpoints/navigation_gee.npz
+# reports/navigation/seed_runs_stage2/: the three stage-2 runs (logs; policy.npz of seeds 1 and 2), then
+multientity reproduce navigation --update-reports --gee-run reports/navigation/seed_runs_stage2/gee_s0
+multientity demo --episodes 100 --no-gif --out runs/s14/demo100        # the demo's setting, seeds 0-99
