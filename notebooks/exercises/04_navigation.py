@@ -132,9 +132,12 @@ import csv
 
 import matplotlib.pyplot as plt
 
-# The training logs shipped beside the reports: the GEE policy is the final
-# checkpoint of seed 0's run (its folder holds that run's logs), the
-# concatenation policy a snapshot of an earlier long run.
+# The training logs shipped beside the reports. The GEE policy was trained in
+# two stages: 2,000 iterations of the table's reward (this log), then 300 of
+# the potential form with a discount of 0.995 from that run's final policy
+# (reports/navigation/seed_runs_stage2/gee_s0/). It is stage 2's final
+# checkpoint, so its spec below counts stage 2's iterations only. The
+# concatenation policy is a snapshot of an earlier long run.
 LOGS = {"gee": ROOT / "reports" / "navigation" / "seed_runs" / "gee_s0" / "progress.csv",
         "concat": ROOT / "reports" / "navigation" / "concat_progress.csv"}
 fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
