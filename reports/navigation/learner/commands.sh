@@ -275,8 +275,10 @@ cp runs/s14/ft_potential_gam995_s0/policy.npz checkpoints/navigation_gee.npz
 # reports/navigation/seed_runs_stage2/: the three stage-2 runs (logs; policy.npz of seeds 1 and 2), then
 multientity reproduce navigation --update-reports --gee-run reports/navigation/seed_runs_stage2/gee_s0
 multientity demo --episodes 100 --no-gif --out runs/s14/demo100        # the demo's setting, seeds 0-99
-# time to 90 % for stage 1 (round 5's recipe) with one core per run: two runs and nothing else on the machine,
-# 33 minutes each (the linear schedule still spans 2,000 iterations); the table reads their validation.csv:
-T90="$R4 --curriculum-replay --minutes 33"
-$T90 --seed 1 --out runs/s14/t90_s1 & $T90 --seed 2 --out runs/s14/t90_s2 & wait
-multientity compare-runs "round 5 recipe, one core per run=$R10D/t90_s1,$R10D/t90_s2" --out $R10D/time_to_90.md
+# time to 90 % for stage 1 (round 5's recipe) with one core per run: seeds 1 and 2 together and nothing else on
+# the machine (a 33-minute cap they did not reach: 2,000 iterations took 24 min), then seed 0 alone for 13 minutes
+# while a fresh-clone CI run used the other core; the table reads their validation.csv (logs copied to $R10D):
+T90="$R4 --curriculum-replay"
+$T90 --minutes 33 --seed 1 --out runs/s14/t90_s1 & $T90 --minutes 33 --seed 2 --out runs/s14/t90_s2 & wait
+$T90 --minutes 13 --seed 0 --out runs/s14/t90_s0
+multientity compare-runs "round 5 recipe, one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" --out $R10D/time_to_90.md
