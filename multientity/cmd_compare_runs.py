@@ -13,7 +13,9 @@ agent-steps) it reached the threshold (``--threshold``, 90 %), whether every
 later snapshot stayed at or above it ("held"), and the lowest success after
 first reaching it. A PNG beside the table draws every seed's curve.
 Nothing is chosen or dropped: every snapshot of every run counts.
-``--training-at 25,50,200`` adds each run's training statistics at those
+``--every-minutes 5`` also judges every run on the snapshots a check every 5
+minutes of training time would see (the first at or after each multiple of
+5 minutes, and the last). ``--training-at 25,50,200`` adds each run's training statistics at those
 iterations from its ``progress.csv`` (success over the statistics window,
 mean curriculum level, mean team return); with it, runs that were stopped
 before their first validation snapshot are listed there only.
@@ -48,6 +50,9 @@ def add_arguments(parser):
                         choices=tuple(METRICS),
                         help="validation column to compare: cross-corridor with Beta-mean actions (default) or "
                              "sampled actions, or the demo's setting (navigation runs from round 5 on)")
+    parser.add_argument("--every-minutes", type=float, default=None, metavar="M",
+                        help="also judge each run on the snapshots a check every M minutes of training would "
+                             "see (the first at or after each multiple of M minutes, and the last)")
     parser.add_argument("--training-at", default=None, metavar="IT,IT,...",
                         help="also tabulate training success, curriculum level and return at these "
                              "iterations (from each run's progress.csv)")
@@ -129,7 +134,23 @@ def _spread(values, fmt):
     return s + ("" if len(vals) == len(values) else f" ({len(vals)} of {len(values)} seeds)")
 
 
-def table(recipes: dict, threshold: float) -> list[str]:
+def every_minutes(rows: list[dict], minutes: float) -> list[dict]:
+    """The snapshots a check every ``minutes`` of training time sees: the first at or after each
+    multiple of ``minutes`` (a gap longer than that yields one snapshot, not several), and the last."""
+    if not minutes > 0:
+        raise ValueError(f"--every-minutes must be > 0, got {minutes}")
+    kept, last_bin = [], 0
+    for r in rows:
+        b = int(r["minutes"] // minutes)
+        if b > last_bin:
+            kept.append(r)
+            last_bin = b
+    if rows and (not kept or kept[-1] is not rows[-1]):
+        kept.append(rows[-1])
+    return kept
+
+
+def table(recipes: dict, threshold: float, listing: bool = True) -> list[str]:
     pct = lambda x: None if x is None else 100 * x      # noqa: E731
     recipes = {label: {run: rows for run, rows in runs.items() if rows} for label, runs in recipes.items()}
     recipes = {label: runs for label, runs in recipes.items() if runs}
@@ -144,6 +165,8 @@ def table(recipes: dict, threshold: float) -> list[str]:
                  f"{_spread([None if s['first_agent_steps'] is None else s['first_agent_steps'] / 1e6 for s in st], '%.2f')} | "
                  f"{sum(s['held'] for s in st)} of {len(st)} | "
                  f"{_spread([pct(s['low_after_first']) for s in st], '%.0f')} |")
+    if not listing:
+        return L
     L += ["", "| recipe | run | iteration | agent-steps (M) | minutes | validation success % |", "|---|---|---|---|---|---|"]
     for label, runs in recipes.items():
         for run, rows in runs.items():
@@ -175,6 +198,8 @@ def plot(recipes: dict, threshold: float, png_path, metric: str = "success_rate"
 def run(args) -> int:
     if not 0 < args.threshold <= 1:
         raise ValueError(f"--threshold must be in (0, 1], got {args.threshold}")
+    if args.every_minutes is not None and not args.every_minutes > 0:
+        raise ValueError(f"--every-minutes must be > 0, got {args.every_minutes}")
     at = None
     if args.training_at:
         try:
@@ -196,6 +221,12 @@ def run(args) -> int:
     L = [f"Validation success ({METRICS[args.metric]}, column `{args.metric}`) of each recipe's runs "
          f"(plot: `{png.name}`); "
          f"written by `multientity compare-runs`.", ""] + table(recipes, args.threshold) + [""]
+    if args.every_minutes is not None:
+        thinned = {label: {run: every_minutes(rows, args.every_minutes) for run, rows in runs.items()}
+                   for label, runs in recipes.items()}
+        L += [f"The same runs judged on the snapshots a check every {args.every_minutes:g} minutes of training "
+              f"would see (the first snapshot at or after each multiple of {args.every_minutes:g} minutes, and "
+              "the last; `--every-minutes`):", ""] + table(thinned, args.threshold, listing=False) + [""]
     if at:
         L += ["Training statistics (success over the statistics window, curriculum level L, team return R) "
               "at iterations " + ", ".join(map(str, at)) + ":", "",

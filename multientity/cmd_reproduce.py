@@ -350,6 +350,13 @@ def _training_section(args):
         L.append(f"| {name} | {tr['iterations']} | {tr['time_min']:.1f} | {tr['agent_steps']:,} | "
                  f"{tr['agent_steps_per_s']:.0f} | {100 * tr['final_train_success']:.1f} % | {first} |")
     where = {name: _log(args, name, "run") for name in ("gee", "concat")}
+    for name, p in where.items():         # a two-stage run (multientity/two_stage.py): its row covers both
+        stages = json.loads(p.read_text()).get("stages") if p.is_file() else None
+        if stages:
+            changed = ", ".join(f"{k} {v}" for k, v in stages[1].get("changed", {}).items()) or "nothing changed"
+            L += ["", f"The {name} run has two stages in one command (`--stage2-iterations`): "
+                  f"{stages[0]['iterations']} iterations, then {stages[1]['iterations']} more from that "
+                  f"stage's final policy with {changed}; its row covers both."]
     for name, p in where.items():         # a run that continued another policy: its row covers only itself
         init = json.loads(p.read_text()).get("settings", {}).get("init_policy") if p.is_file() else None
         if init:
@@ -407,6 +414,9 @@ def _training_validation_section(args, name, rows):
     shipped = load_policy(getattr(args, name)).spec.get("iteration")
     progress = _eval_rows(_log(args, name, "progress"))
     last = int(float(progress[-1]["iteration"])) if progress else None
+    if progress and progress[-1].get("stage"):      # a two-stage run: the policy counts its last stage's iterations
+        stage = [r for r in progress if r["stage"] == progress[-1]["stage"]]
+        last = last - int(float(stage[0]["iteration"])) + 1
     final = shipped is not None and last is not None and int(shipped) == last
     choice = ("The shipped checkpoint is the run's final one: the validation plays no part in choosing it."
               if final else "The shipped checkpoint is not this run's final one (see the check below).")

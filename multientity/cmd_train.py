@@ -47,6 +47,8 @@ from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 from sim.soccer import SHAPING_POINTS
 
+from multientity import two_stage
+
 HELP = "train a shared GEE (or concatenation) Beta-PPO policy on a task"
 
 
@@ -173,6 +175,7 @@ def add_arguments(parser):
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --out (its run.json supplies every option not given here)")
     parser.add_argument("--overwrite", action="store_true", help="start afresh even if --out holds a run")
+    two_stage.add_arguments(parser)
 
 
 def _reward_scales(items) -> dict:
@@ -362,6 +365,8 @@ def prepare_folder(args, out: pathlib.Path) -> None:
 def interrupted(args) -> str:
     """What Ctrl-C leaves behind (printed by the CLI)."""
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    if args.stage2_iterations or two_stage.is_two_stage(out):
+        return two_stage.interrupted(args)
     try:
         _, spec, _ = load_checkpoint(out / "checkpoint.npz")
     except ValueError:
@@ -371,8 +376,15 @@ def interrupted(args) -> str:
 
 
 def run(args) -> int:
+    out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    if args.stage2_iterations or (args.resume and two_stage.is_two_stage(out)):
+        return two_stage.run(args, run_one_stage)
+    two_stage.check_options(args)
+    return run_one_stage(args)
 
 
+def run_one_stage(args) -> int:
+    """Train one run (the whole command, or one stage of a two-stage one)."""
     if args.minutes is not None and not args.minutes > 0:
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")
     if args.iterations < 1:

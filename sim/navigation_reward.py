@@ -63,6 +63,12 @@ validation after 200-400 iterations where the table's form had 62-92 %,
 ``reports/navigation/learner.md``), so the table's form stays the default
 until a loophole-free reward learns at least as well.
 
+``time`` [0, off by default; per second, e.g. ``--reward-scale time=-1``]: ``dt`` every
+decision, in every form; with a negative scale each second the episode runs costs the same,
+so finishing sooner pays and lingering costs. Not in the paper's table: the ``motion`` cost
+of the fixed forms is zero for a robot driving at 1 m/s or faster, so apart from the
+discount nothing charges a team that drives the long way round.
+
 Added shaping (``shaping=True``, the default; clearly labelled, set
 ``shaping=False`` for the paper's reward only), because ``exp(-d^2)`` is zero at
 15-30 m and teaches nothing within this machine's budget:
@@ -92,7 +98,7 @@ from __future__ import annotations
 import numpy as np
 
 DEFAULT_SCALES = {"termination": 10.0, "distance": 5.0, "motion": 1.0, "neighbor": -1.0,
-                  "collision": -2.0, "shaping_progress": 1.0, "shaping_goal": 1.0}
+                  "collision": -2.0, "shaping_progress": 1.0, "shaping_goal": 1.0, "time": 0.0}
 FAITHFUL = ("termination", "distance", "motion", "neighbor", "collision")
 SHAPING_METRICS = ("euclidean", "geodesic")
 # m, wall inflation of the geodesic shaping grid: 0, not sim.geodesic's INFLATE (0.45 m, the baseline's),
@@ -214,6 +220,8 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
          "collision": sc["collision"] * dt * np.count_nonzero(collided & robot_live, axis=1) / n_robots}
     if reward_form == "complete":
         t["completion"] = completion
+    if sc["time"]:        # a cost per second of the episode (off by default): only success ends one early
+        t["time"] = np.full(len(success), sc["time"] * dt)
     if shaping:
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when shaping=True")

@@ -5,7 +5,7 @@ import csv
 import pytest
 
 from multientity import cli
-from multientity.cmd_compare_runs import curve_stats, parse_recipe, read_curve
+from multientity.cmd_compare_runs import curve_stats, every_minutes, parse_recipe, read_curve
 
 
 def _write(path, successes, minutes_col="time_s"):
@@ -105,3 +105,29 @@ def test_the_demo_setting_metric_is_named_as_what_it_scores(tmp_path):
     assert cli.main(["compare-runs", f"x={path}", "--metric", "demo_success_rate", "--out", str(out)]) == 0
     text = out.read_text()
     assert "the demo's setting, Beta-mean actions, column `demo_success_rate`" in text and "sampled" not in text
+
+
+def test_every_minutes_keeps_the_first_snapshot_of_each_period_and_the_last(tmp_path, capsys):
+    """Snapshots every 1.2 min judged every 5 min: those at 6.0, 10.8, 15.6 min and the last (16.8);
+    a dip at 8.4 min is unseen there, so the run holds on that view and not on every snapshot."""
+    path = tmp_path / "v.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["iteration", "agent_steps", "time_s", "success_rate"])
+        w.writeheader()
+        for k, s in enumerate([0.1, 0.3, 0.5, 0.92, 0.95, 0.9, 0.8, 0.96, 0.94, 0.98, 0.9, 0.92, 0.96, 0.94], 1):
+            w.writerow({"iteration": 100 * k, "agent_steps": 250_000 * k, "time_s": 72 * k, "success_rate": s})
+    rows = read_curve(path)
+    kept = every_minutes(rows, 5)
+    assert [r["iteration"] for r in kept] == [500, 900, 1300, 1400]
+    assert curve_stats(rows, 0.9)["held"] is False and curve_stats(kept, 0.9)["held"] is True
+    assert curve_stats(kept, 0.9)["first_minutes"] == 6.0
+    out = tmp_path / "t.md"
+    assert cli.main(["compare-runs", f"r={path}", "--every-minutes", "5", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "every 5 minutes of training" in text and text.count("| r | 1 |") == 2
+    assert "| r | 1 | 4 |" in text and "| 1 of 1 |" in text and "| 0 of 1 |" in text
+    capsys.readouterr()
+    assert cli.main(["compare-runs", f"r={path}", "--every-minutes", "0", "--out", str(out)]) == 2
+    assert "--every-minutes must be > 0" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="every-minutes"):
+        every_minutes(rows, -1)

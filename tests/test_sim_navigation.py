@@ -269,6 +269,26 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
         assert 30 <= first <= 50, first                                 # lingering pays beyond ~4 s left
 
 
+@pytest.mark.parametrize("form", ["potential", "paper"])
+def test_time_term_is_off_by_default_and_charges_every_decision(form):
+    """``time`` (scale per second, default 0): absent from the terms unless scaled; scaled -1, it costs
+    0.1 per decision, so the same route driven 2 s slower is worth 2 less even undiscounted."""
+    pos0, pos1, vel = np.array([[0.0, 0.0]]), np.array([[0.2, 0.0]]), np.array([[2.0, 0.0]])
+    goals, r = np.array([[10.0, 0.0]]), np.array([False])
+    kw = dict(dt=0.1, robot_pos_before=pos0, reward_form=form, gamma=1.0)
+    plain = reward_terms(pos1, vel, goals, r, r, np.zeros(1, bool), False, **kw)
+    assert "time" not in plain and DEFAULT_SCALES["time"] == 0.0
+    timed = reward_terms(pos1, vel, goals, r, r, np.zeros(1, bool), False, scales={"time": -1.0}, **kw)
+    assert timed["time"] == pytest.approx(-0.1) and all(timed[k] == plain[k] for k in plain)
+    assert sum(timed.values()) == pytest.approx(sum(plain.values()) - 0.1)
+    # 20 decisions more of the same episode: 20 x 0.1 = 2 more cost, whatever else pays
+    assert 20 * (sum(timed.values()) - sum(plain.values())) == pytest.approx(-2.0)
+    env = nav(reward_scales={"time": -2.0}, n_robots=1, n_goals=1)
+    env.reset()
+    _, _, _, _, info = env.step(np.zeros((1, env.action_dim)))
+    assert info["reward_terms"]["time"] == pytest.approx(-0.2)
+
+
 def test_progress_shaping_targets_on_a_constructed_situation():
     """One robot between two goals 10 m east and west: under 'goals' the potential has a
     stationary point there (moving east 1 m: -1 + 1 = 0); 'nearest' and 'matching' pay the
