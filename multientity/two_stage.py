@@ -159,6 +159,8 @@ def run(args, run_one) -> int:
     """Train the two stages of ``args`` (``run_one(stage_args)`` trains one stage: cmd_train's
     single-stage ``run``), then write OUT's merged files."""
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
     if args.resume:
         if not is_two_stage(out):
             raise ValueError(f"--resume: {out} holds no two-stage run to continue (run.json with stages)")
@@ -167,10 +169,11 @@ def run(args, run_one) -> int:
         if not args.overwrite:
             raise ValueError(f"{out} already holds files; continue it with --resume, start afresh with "
                              f"--overwrite, or choose another --out")
-        for name in MERGED_FILES:
+        from multientity.cmd_train import RUN_FILES       # a one-stage run's files may be there too
+        for name in {*MERGED_FILES, *RUN_FILES}:
             (out / name).unlink(missing_ok=True)
-        for stage in ("stage1", "stage2"):
-            shutil.rmtree(out / stage, ignore_errors=True)
+        for folder in ("stage1", "stage2", "snapshots"):
+            shutil.rmtree(out / folder, ignore_errors=True)
     check_options(args)
     out.mkdir(parents=True, exist_ok=True)
     if not args.resume:
@@ -188,7 +191,14 @@ def run(args, run_one) -> int:
             continue
         print(f"stage {stage} of 2: {iterations} iterations into {out / f'stage{stage}'}"
               + (" (resumed)" if state == "started" else ""))
-        code = run_one(stage_args(args, stage, out, state))
+        try:
+            code = run_one(stage_args(args, stage, out, state))
+        except ValueError:
+            if stage == 1 and state == "new" and _stage_state(out / "stage1", iterations) == "new":
+                for name in MERGED_FILES:    # refused before training: leave no half-made run behind
+                    (out / name).unlink(missing_ok=True)
+                shutil.rmtree(out / "stage1", ignore_errors=True)
+            raise
         merge(out)
         if code:
             return code

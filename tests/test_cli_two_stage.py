@@ -113,11 +113,15 @@ def test_a_two_stage_run_resumes_where_it_stopped(tmp_path, capsys):
     (["--stage2-iterations", "-1"], "--stage2-iterations must be >= 0"),
     (["--stage2-gamma", "0.995"], "only with --stage2-iterations"),
     (["--stage2-iterations", "2", "--minutes", "5"], "--minutes: not with --stage2-iterations"),
+    (["--stage2-iterations", "2", "--envs", "0"], "--envs and --steps-per-env must be >= 1"),
+    (["--stage2-iterations", "2", "--resume", "--overwrite"], "exclude each other"),
 ])
 def test_two_stage_bad_options_are_clear_errors(tmp_path, capsys, extra, message):
     err = _error_line(capsys, ["train", "navigation", "--iterations", "1", *SMALL, *extra,
                                "--out", str(tmp_path / "bad")])
     assert message in err
+    bad = tmp_path / "bad"
+    assert not bad.exists() or not any(bad.iterdir())      # a refused command leaves nothing to --resume
 
 
 def test_two_stage_folder_guard_and_soccer_reward_form(tmp_path, capsys):
