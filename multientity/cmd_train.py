@@ -8,6 +8,10 @@ the concatenation ablation) on a batch of simulated environments.
     multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 \
         --reward-scale collision=-50 --out runs/centroid_gee                # the shipped centroid policy
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
+    # the shipped navigation recipe in two stages, one command (multientity/two_stage.py):
+    multientity train navigation --encoder gee --validate-every 100 --schedule linear --learning-rate 3e-4 \
+        --curriculum-replay --stage2-iterations 300 --stage2-reward-form potential --stage2-gamma 0.995 \
+        --stage2-learning-rate 1e-4 --out runs/navigation_two_stage
 
 Checkpoints trained before the trainer sampled actions for live agent slots
 only (git history: up to commit 01de6db; e.g. the run in

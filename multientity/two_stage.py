@@ -37,6 +37,7 @@ from gee.checkpoint import atomic_path, write_json_atomic
 from rl.plotting import plot_learning_curves
 from rl.policy import load_checkpoint
 from rl.run import read_csv, write_csv_atomic
+from sim.navigation import REWARD_FORMS
 
 # the options stage 2 may change, each as "--stage2-X" -> the stage-1 option X
 STAGE2_OPTIONS = {"stage2_reward_form": "reward_form", "stage2_gamma": "gamma",
@@ -51,7 +52,7 @@ def add_arguments(parser):
     group.add_argument("--stage2-iterations", type=int, default=0, metavar="N",
                        help="after --iterations, train N more from the final policy (into OUT/stage2/; OUT/ "
                             "gets both stages end to end); 0: one stage (default)")
-    group.add_argument("--stage2-reward-form", default=None, metavar="FORM",
+    group.add_argument("--stage2-reward-form", default=None, choices=REWARD_FORMS,
                        help="stage 2's --reward-form (default: stage 1's)")
     group.add_argument("--stage2-gamma", type=float, default=None, metavar="G",
                        help="stage 2's --gamma (default: stage 1's)")

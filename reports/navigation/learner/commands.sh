@@ -282,3 +282,39 @@ T90="$R4 --curriculum-replay"
 $T90 --minutes 33 --seed 1 --out runs/s14/t90_s1 & $T90 --minutes 33 --seed 2 --out runs/s14/t90_s2 & wait
 $T90 --minutes 13 --seed 0 --out runs/s14/t90_s0
 multientity compare-runs "round 5 recipe, one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" --out $R10D/time_to_90.md
+
+# ---- round 11 (session 15): the two-stage recipe in one run (learner.md "Round 11") ----
+# (a) the switch at iteration 1,000 of a 2,000-iteration run: stage 1 = round 5's recipe over 1,000 iterations,
+#     stage 2 = round 10's stage (potential, gamma 0.995, lr 1e-4 -> 0) over the other 1,000; seeds 0 and 1 side by
+#     side, one core each, nothing else running. (Run as the two separate commands, which the one-command form
+#     below reproduces bit for bit: tests/test_cli_two_stage.py.)
+C11="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --schedule linear --curriculum-replay"
+for s in 0 1; do
+  ( $C11 --seed $s --iterations 1000 --learning-rate 3e-4 --out runs/s15/ts_s$s/stage1
+    $C11 --seed $s --iterations 1000 --learning-rate 1e-4 --reward-form potential --gamma 0.995 \
+         --init-policy runs/s15/ts_s$s/stage1/policy.npz --out runs/s15/ts_s$s/stage2 ) &
+done; wait
+python -c "import pathlib; from multientity.two_stage import merge; [merge(pathlib.Path(f'runs/s15/ts_s{s}')) for s in (0, 1)]"
+# (b) the shipped two-stage recipe in one command with stage 1 at half the learning rate (1.5e-4 -> 0, 2,000 its),
+#     then round 10's stage 2 (300 its); seeds 0 and 1 side by side, then seed 2
+L11="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 1.5e-4 --curriculum-replay --stage2-iterations 300 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
+$L11 --seed 0 --out runs/s15/lowlr_s0 & $L11 --seed 1 --out runs/s15/lowlr_s1 & wait
+#     (both were stopped with SIGTERM at iteration ~1,423 of stage 1, once each had failed to hold 90 %, to free the
+#     cores; resumed from their iteration-1,420 checkpoints while a soccer run shared the cores, so their minutes after
+#     1,420 run ~1.5x slow; navigation cannot save episodes in flight, so a resume is not bit-identical:)
+for s in 0 1; do multientity train navigation --resume --out runs/s15/lowlr_s$s & done; wait
+# (c) does averaging the last three snapshots (200 iterations) hold the validation? (offline, on the snapshots of (a), (b))
+R11D=reports/navigation/learner/round11
+python $R11D/snapshot_average.py runs/s15/ts_s0 runs/s15/ts_s1 runs/s15/lowlr_s0 runs/s15/lowlr_s1 > $R11D/snapshot_average.txt
+# (d) completion time: round 10's gamma-0.995 stage with a time cost of 1 per second (reward term `time`)
+for s in 0 1 2; do
+  $R10 --reward-form potential --gamma 0.995 --reward-scale time=-1 --seed $s --init-policy reports/navigation/seed_runs/gee_s$s/policy.npz \
+       --out runs/s15/ft_time1_s$s; done
+# the tables: final checkpoints (cross-corridor test 200, demo setting 100) and validation over training
+python reports/navigation/learner/round10/finals.py "switch at 1,000 (round 11 a)=runs/s15/ts_s0/stage2,runs/s15/ts_s1/stage2" \
+  "round 10 stage 2 + time cost 1 per s=runs/s15/ft_time1_s0,runs/s15/ft_time1_s1,runs/s15/ft_time1_s2" > $R11D/finals.md
+python reports/navigation/learner/round10/finals.py "stage 1 at half the learning rate, then stage 2 (round 11 b)=runs/s15/lowlr_s0,runs/s15/lowlr_s1" > $R11D/finals_b.md
+# (logs copied to $R11D: each folder's stage1/, stage2/ and the merged CSVs; policy.npz of the finals)
+multientity compare-runs "round 5 recipe (stage 1 of the shipped one), one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" \
+  "switch at 1,000 (a)=$R11D/ts_s0,$R11D/ts_s1" "stage 1 at half the learning rate (b)=$R11D/lowlr_s0,$R11D/lowlr_s1" \
+  --every-minutes 5 --out $R11D/recipes_success_rate.md
