@@ -303,6 +303,7 @@ $L11 --seed 0 --out runs/s15/lowlr_s0 & $L11 --seed 1 --out runs/s15/lowlr_s1 & 
 #     cores; resumed from their iteration-1,420 checkpoints while a soccer run shared the cores, so their minutes after
 #     1,420 run ~1.5x slow; navigation cannot save episodes in flight, so a resume is not bit-identical:)
 for s in 0 1; do multientity train navigation --resume --out runs/s15/lowlr_s$s & done; wait
+$L11 --seed 2 --out runs/s15/lowlr_s2          # afterwards, beside a soccer run (one core each)
 # (c) does averaging the last three snapshots (200 iterations) hold the validation? (offline, on the snapshots of (a), (b))
 R11D=reports/navigation/learner/round11
 python $R11D/snapshot_average.py runs/s15/ts_s0 runs/s15/ts_s1 runs/s15/lowlr_s0 runs/s15/lowlr_s1 > $R11D/snapshot_average.txt
@@ -313,8 +314,8 @@ for s in 0 1 2; do
 # the tables: final checkpoints (cross-corridor test 200, demo setting 100) and validation over training
 python reports/navigation/learner/round10/finals.py "switch at 1,000 (round 11 a)=runs/s15/ts_s0/stage2,runs/s15/ts_s1/stage2" \
   "round 10 stage 2 + time cost 1 per s=runs/s15/ft_time1_s0,runs/s15/ft_time1_s1,runs/s15/ft_time1_s2" > $R11D/finals.md
-python reports/navigation/learner/round10/finals.py "stage 1 at half the learning rate, then stage 2 (round 11 b)=runs/s15/lowlr_s0,runs/s15/lowlr_s1" > $R11D/finals_b.md
+python reports/navigation/learner/round10/finals.py "stage 1 at half the learning rate, then stage 2 (round 11 b)=runs/s15/lowlr_s0,runs/s15/lowlr_s1,runs/s15/lowlr_s2" > $R11D/finals_b.md
 # (logs copied to $R11D: each folder's stage1/, stage2/ and the merged CSVs; policy.npz of the finals)
 multientity compare-runs "round 5 recipe (stage 1 of the shipped one), one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" \
-  "switch at 1,000 (a)=$R11D/ts_s0,$R11D/ts_s1" "stage 1 at half the learning rate (b)=$R11D/lowlr_s0,$R11D/lowlr_s1" \
+  "switch at 1,000 (a)=$R11D/ts_s0,$R11D/ts_s1" "stage 1 at half the learning rate (b)=$R11D/lowlr_s0,$R11D/lowlr_s1,$R11D/lowlr_s2" \
   --every-minutes 5 --out $R11D/recipes_success_rate.md
