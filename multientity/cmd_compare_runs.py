@@ -118,11 +118,12 @@ def curve_stats(rows: list[dict], threshold: float) -> dict:
     first = next((k for k, r in enumerate(rows) if r["success"] >= threshold), None)
     out = {"last": rows[-1]["success"], "best": max(r["success"] for r in rows),
            "last_iteration": rows[-1]["iteration"], "last_agent_steps": rows[-1]["agent_steps"],
-           "first_minutes": None, "first_agent_steps": None, "held": False, "low_after_first": None}
+           "first_minutes": None, "first_agent_steps": None, "held": False, "low_after_first": None,
+           "first_is_last": False}
     if first is not None:
         after = [r["success"] for r in rows[first:]]
         out.update(first_minutes=rows[first]["minutes"], first_agent_steps=rows[first]["agent_steps"],
-                   held=min(after) >= threshold, low_after_first=min(after))
+                   held=min(after) >= threshold, low_after_first=min(after), first_is_last=first == len(rows) - 1)
     return out
 
 
@@ -150,6 +151,13 @@ def every_minutes(rows: list[dict], minutes: float) -> list[dict]:
     return kept
 
 
+def _at_last(stats) -> str:
+    """' (k only at the last snapshot)': runs whose first snapshot at the threshold is their last, so
+    they count as held with nothing after it to hold."""
+    k = sum(s["first_is_last"] for s in stats)
+    return f" ({k} only at the last snapshot)" if k else ""
+
+
 def table(recipes: dict, threshold: float, listing: bool = True) -> list[str]:
     pct = lambda x: None if x is None else 100 * x      # noqa: E731
     recipes = {label: {run: rows for run, rows in runs.items() if rows} for label, runs in recipes.items()}
@@ -163,7 +171,7 @@ def table(recipes: dict, threshold: float, listing: bool = True) -> list[str]:
                  f"{_spread([pct(s['last']) for s in st], '%.0f')} | {_spread([pct(s['best']) for s in st], '%.0f')} | "
                  f"{_spread([s['first_minutes'] for s in st], '%.1f')} | "
                  f"{_spread([None if s['first_agent_steps'] is None else s['first_agent_steps'] / 1e6 for s in st], '%.2f')} | "
-                 f"{sum(s['held'] for s in st)} of {len(st)} | "
+                 f"{sum(s['held'] for s in st)} of {len(st)}{_at_last(st)} | "
                  f"{_spread([pct(s['low_after_first']) for s in st], '%.0f')} |")
     if not listing:
         return L

@@ -29,6 +29,11 @@ def test_curve_stats_first_held_and_lowest_after_first(tmp_path):
     assert held["held"] is True and held["first_minutes"] == 10.0
     never = curve_stats(read_curve(_write(tmp_path / "c.csv", [0.1, 0.2])), 0.9)
     assert never["first_minutes"] is None and never["held"] is False
+    late = curve_stats(read_curve(_write(tmp_path / "d.csv", [0.1, 0.95])), 0.9)
+    assert late["held"] is True and late["first_is_last"] is True and held["first_is_last"] is False
+    out = tmp_path / "late.md"
+    assert cli.main(["compare-runs", f"r={tmp_path / 'd.csv'},{tmp_path / 'b.csv'}", "--out", str(out)]) == 0
+    assert "| 2 of 2 (1 only at the last snapshot) |" in out.read_text()
 
 
 def test_compare_runs_writes_table_and_plot_and_rejects_bad_input(tmp_path, capsys):
