@@ -67,7 +67,9 @@ until a loophole-free reward learns at least as well.
 decision, in every form; with a negative scale each second the episode runs costs the same,
 so finishing sooner pays and lingering costs. Not in the paper's table: the ``motion`` cost
 of the fixed forms is zero for a robot driving at 1 m/s or faster, so apart from the
-discount nothing charges a team that drives the long way round.
+discount nothing charges a team that drives the long way round. Measured, a cost of 1 per
+second in round 10's second stage made the team slower, not faster
+(``reports/navigation/learner.md``, round 11); no shipped policy uses it.
 
 Added shaping (``shaping=True``, the default; clearly labelled, set
 ``shaping=False`` for the paper's reward only), because ``exp(-d^2)`` is zero at
