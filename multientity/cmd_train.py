@@ -331,25 +331,32 @@ def _defaults(task):
     return vars(parser.parse_args([task]))
 
 
+def take_stored_settings(args, stored: dict, defining, where: str, keep=VALIDATION) -> None:
+    """Resume's rule for options: each option in ``defining`` comes from ``stored`` (a run.json's
+    settings) and a given value that contradicts it is a ValueError naming ``where``; each in
+    ``keep`` may change between the pieces of a run, but comes from ``stored`` when not given."""
+    defaults = _defaults(args.task)
+    # an option the run.json lacks (a run from before the option existed) ran at its default
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)!r} (the run has {stored.get(k, defaults.get(k))!r})"
+             for k in defining if getattr(args, k, None) != defaults.get(k)
+             and getattr(args, k, None) != stored.get(k, defaults.get(k))]
+    if clash:
+        raise ValueError(f"--resume: these options contradict the {where}: " + "; ".join(clash))
+    for k in defining:
+        if k in stored:
+            setattr(args, k, stored[k])
+    for k in keep:
+        if k in stored and getattr(args, k, None) == defaults.get(k):
+            setattr(args, k, stored[k])
+
+
 def settle_resume(args, out: pathlib.Path) -> int:
     """On --resume: take the run's options from its run.json, refuse contradicting ones, and
     return the iteration of its checkpoint (whose later CSV rows are replayed)."""
     if not (out / "checkpoint.npz").is_file() or not (out / "run.json").is_file():
         raise ValueError(f"--resume: {out} holds no run to continue (checkpoint.npz and run.json)")
-    stored = json.loads((out / "run.json").read_text())["settings"]
-    defaults = _defaults(args.task)
-    # an option the run.json lacks (a run from before the option existed) ran at its default
-    clash = [f"--{k.replace('_', '-')} {getattr(args, k)!r} (the run has {stored.get(k, defaults.get(k))!r})"
-             for k in RUN_DEFINING if getattr(args, k, None) != defaults.get(k)
-             and getattr(args, k, None) != stored.get(k, defaults.get(k))]
-    if clash:
-        raise ValueError("--resume: these options contradict the run in " + f"{out}: " + "; ".join(clash))
-    for k in RUN_DEFINING:
-        if k in stored:
-            setattr(args, k, stored[k])
-    for k in VALIDATION:            # may change between pieces, but a resume without them keeps the run's
-        if k in stored and getattr(args, k, None) == defaults.get(k):
-            setattr(args, k, stored[k])
+    take_stored_settings(args, json.loads((out / "run.json").read_text())["settings"], RUN_DEFINING,
+                         f"run in {out}")
     _, spec, _ = load_checkpoint(out / "checkpoint.npz")
     return int(spec["iteration"])
 

@@ -96,20 +96,11 @@ def _stage_state(folder: pathlib.Path, iterations: int) -> str:
 
 def _settle(args, out: pathlib.Path) -> None:
     """On --resume: every option of the command from OUT/run.json (a stage not yet started is built
-    from them); a given option that defines the run and contradicts it is an error, as for one stage.
-    The stages' lengths are fixed."""
-    from multientity.cmd_train import RUN_DEFINING, VALIDATION, _defaults
-    stored = json.loads((out / "run.json").read_text())["settings"]
-    defaults = _defaults(args.task)
-    fixed = ("iterations", "stage2_iterations", *STAGE2_OPTIONS)
-    clash = [f"--{k.replace('_', '-')} {getattr(args, k)!r} (the run has {stored.get(k)!r})"
-             for k in (*fixed, *RUN_DEFINING)
-             if getattr(args, k, None) != defaults.get(k) and getattr(args, k, None) != stored.get(k, defaults.get(k))]
-    if clash:
-        raise ValueError(f"--resume: these options contradict the two-stage run in {out}: " + "; ".join(clash))
-    for k in (*fixed, *RUN_DEFINING, *VALIDATION, "checkpoint_every"):
-        if k in stored and getattr(args, k, None) == defaults.get(k):
-            setattr(args, k, stored[k])
+    from them), as for one stage; the stages' lengths and stage 2's settings too."""
+    from multientity.cmd_train import RUN_DEFINING, VALIDATION, take_stored_settings
+    take_stored_settings(args, json.loads((out / "run.json").read_text())["settings"],
+                         ("iterations", "stage2_iterations", *STAGE2_OPTIONS, *RUN_DEFINING),
+                         f"two-stage run in {out}", keep=(*VALIDATION, "checkpoint_every"))
 
 
 def stage_args(args, stage: int, out: pathlib.Path, state: str):
@@ -138,10 +129,11 @@ def merge(out: pathlib.Path) -> None:
     """Write OUT/progress.csv and OUT/validation.csv from the stage folders, stage 2 continuing
     stage 1's cumulative columns, and OUT/learning_curves.png of them."""
     s1, s2 = out / "stage1", out / "stage2"
+    progress1 = read_csv(s1 / "progress.csv") if (s1 / "progress.csv").is_file() else []
+    last = progress1[-1] if progress1 else {}           # where stage 2's counters continue from
     for name in ("progress.csv", "validation.csv"):
-        first = read_csv(s1 / name) if (s1 / name).is_file() else []
+        first = progress1 if name == "progress.csv" else read_csv(s1 / name) if (s1 / name).is_file() else []
         second = read_csv(s2 / name) if (s2 / name).is_file() else []
-        last = read_csv(s1 / "progress.csv")[-1] if first or second else {}
         rows = [dict(r, stage=1) for r in first]
         for r in second:
             rows.append(dict(r, stage=2, **{k: r[k] + last[k] for k in CUMULATIVE if k in r and k in last}))
@@ -150,8 +142,7 @@ def merge(out: pathlib.Path) -> None:
                 if k in r and r[k] == r[k]:
                     r[k] = int(r[k])
         if rows:
-            write_csv_atomic(out / name, rows, fieldnames=["stage", *(k for k in rows[0] if k != "stage")]
-                             + [k for r in rows for k in r if k not in rows[0]])
+            write_csv_atomic(out / name, rows, fieldnames=list(dict.fromkeys(["stage", *(k for r in rows for k in r)])))
     if (out / "progress.csv").is_file():
         plot_learning_curves(out / "progress.csv", out / "learning_curves.png")
 
@@ -166,15 +157,12 @@ def run(args, run_one) -> int:
         if not is_two_stage(out):
             raise ValueError(f"--resume: {out} holds no two-stage run to continue (run.json with stages)")
         _settle(args, out)
-    elif out.exists() and any(out.iterdir()):
-        if not args.overwrite:
-            raise ValueError(f"{out} already holds files; continue it with --resume, start afresh with "
-                             f"--overwrite, or choose another --out")
-        from multientity.cmd_train import RUN_FILES       # a one-stage run's files may be there too
-        for name in {*MERGED_FILES, *RUN_FILES}:
-            (out / name).unlink(missing_ok=True)
-        for folder in ("stage1", "stage2", "snapshots"):
-            shutil.rmtree(out / folder, ignore_errors=True)
+    else:       # refuses a folder with files unless --overwrite, then removes a run's files (these too)
+        from multientity.cmd_train import prepare_folder
+        prepare_folder(args, out)
+        if args.overwrite:
+            for folder in ("stage1", "stage2"):
+                shutil.rmtree(out / folder, ignore_errors=True)
     check_options(args)
     out.mkdir(parents=True, exist_ok=True)
     if not args.resume:
