@@ -48,6 +48,7 @@ from multientity.evaluation import DEMO_GOALS, SampledActions, fits_demo_setting
 from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
+from sim.centroid import COLLISION_CREDITS
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 from sim.soccer import SHAPING_POINTS
 
@@ -141,6 +142,10 @@ def add_arguments(parser):
     parser.add_argument("--collision-margin", type=float, default=None, metavar="M",
                         help="centroid: the collision penalty starts M m beyond the 1.6 m constraint (default 0; "
                              "success is still judged at 1.6 m; training only, like --terminate-on-collision)")
+    parser.add_argument("--collision-credit", choices=COLLISION_CREDITS, default=None,
+                        help="centroid: 'team' (the collision cost shared by every robot, the default) or 'own' "
+                             "(each robot pays for the decisions in which it came too close; the team total is "
+                             "the same; training only)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
                         help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
@@ -212,6 +217,8 @@ def env_options_from_args(args) -> dict:
         opts["terminate_on_collision"] = True
     if args.task == "centroid" and getattr(args, "collision_margin", None) is not None:
         opts["collision_margin"] = float(args.collision_margin)
+    if args.task == "centroid" and getattr(args, "collision_credit", None):
+        opts["collision_credit"] = args.collision_credit
     if args.task in ("navigation", "centroid"):
         scales = _reward_scales(getattr(args, "reward_scale", None))
         if scales:
@@ -316,10 +323,11 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
-                "curriculum_replay", "terminate_on_collision", "collision_margin", "dtype", "seed", "opponents",
-                "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size", "win_threshold",
-                "snapshot_min_iterations", "match_window", "mix_bot", "mix_still", "mix_bot_strength_min",
-                "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold", "init_policy") + tuple(
+                "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit", "dtype",
+                "seed", "opponents", "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size",
+                "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
+                "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
+                "init_policy") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -412,6 +420,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--terminate-on-collision: only for centroid")
     if args.collision_margin is not None and args.task != "centroid":
         raise ValueError("--collision-margin: only for centroid")
+    if args.collision_credit and args.task != "centroid":
+        raise ValueError("--collision-credit: only for centroid")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
     strengths = ((args.mix_bot_strength_min, args.mix_bot_strength_max, args.mix_bot_strength_step,

@@ -39,8 +39,9 @@ Observation (ego body frame: x forward, y left; m, m/s, rad/s):
   ``comm_radius`` set, farther neighbours are masked and zeroed.
 
 Reward: the paper gives no table for this task; this is ours. Team reward,
-the same for every robot, per decision (``dt = 0.1`` s), each term already
-times its scale in ``info["reward_terms"]`` (scales in :data:`DEFAULT_SCALES`):
+the same for every robot (but see ``collision_credit`` below), per decision
+(``dt = 0.1`` s), each term already times its scale in ``info["reward_terms"]``
+(scales in :data:`DEFAULT_SCALES`):
 
 - ``progress`` [1 per m]: ``d_before - d_after``, the decrease of the
   centroid's distance ``d`` to the goal (potential-based: an episode sums to
@@ -53,7 +54,11 @@ times its scale in ``info["reward_terms"]`` (scales in :data:`DEFAULT_SCALES`):
   the decision (``collision_margin`` = 0 m by default; a margin makes the
   penalty start before the constraint is broken, as the MPC plans with a
   larger distance than it is judged by; success and the metrics still use
-  ``min_distance``),
+  ``min_distance``). With ``collision_credit="own"`` this term is not shared:
+  robot i pays ``scale * dt`` for a decision in which *it* came too close, and
+  ``info["reward_terms"]["collision"]`` is the mean over robots, which equals
+  the team form's value -- the team total is unchanged, only who pays
+  differs (the paper's reward table charges the robot that collides),
 - ``action`` [-0.01]: ``dt *`` mean over robots of ``|a / a_max|^2``
   (normalised command, squared): a small effort penalty.
 
@@ -93,6 +98,7 @@ from .world import CMD_HIGH, CMD_LOW, World
 
 DEFAULT_SCALES = {"progress": 1.0, "tracking": 2.0, "termination": 10.0, "collision": -5.0,
                   "action": -0.01}
+COLLISION_CREDITS = ("team", "own")                     # who pays the collision term (see the module docstring)
 
 
 def spawn(rng, n_robots, spawn_distance=(5.0, 15.0), separation=2.0, cluster_radius=None, goal=(0.0, 0.0)):
@@ -156,7 +162,9 @@ class CentroidEnv:
     ``success_radius`` m (0.1), ``time_limit_s`` (45), ``settle_hold_s`` (None:
     run to the time limit), ``tracking_window_s`` (1.0), ``terminate_on_collision``,
     ``collision_margin`` m (0: how far beyond ``min_distance`` the collision
-    penalty starts), ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
+    penalty starts), ``collision_credit`` ("team": the collision cost shared
+    by all robots, as shipped; "own": each robot pays for its own close
+    approaches), ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
     ``tracking_sigma`` m, ``record`` (keep snapshots for :meth:`render`).
     """
 
@@ -166,8 +174,8 @@ class CentroidEnv:
     def __init__(self, n_robots=(1, 6), seed=None, spawn_distance=(5.0, 15.0), spawn_separation=2.0,
                  cluster_radius=None, min_distance=1.6, success_radius=0.1, time_limit_s=45.0,
                  settle_hold_s=None, tracking_window_s=1.0, terminate_on_collision=False,
-                 collision_margin=0.0, comm_radius=None, reward_scales=None, tracking_sigma=0.25,
-                 record=True):
+                 collision_margin=0.0, collision_credit="team", comm_radius=None, reward_scales=None,
+                 tracking_sigma=0.25, record=True):
         self.robot_range = _count_range("n_robots", n_robots, 1, 16)
         try:
             lo, hi = float(spawn_distance[0]), float(spawn_distance[1])
@@ -183,6 +191,8 @@ class CentroidEnv:
         if not (isinstance(collision_margin, (int, float, np.floating, np.integer))
                 and np.isfinite(collision_margin) and collision_margin >= 0):
             raise ValueError(f"collision_margin must be a finite number >= 0 (m), got {collision_margin!r}")
+        if collision_credit not in COLLISION_CREDITS:
+            raise ValueError(f"collision_credit must be one of {COLLISION_CREDITS}, got {collision_credit!r}")
         if not float(spawn_separation) >= float(min_distance):
             raise ValueError(f"spawn_separation must be >= min_distance={min_distance}, got {spawn_separation!r}")
         if settle_hold_s is not None and not float(settle_hold_s) > 0:
@@ -198,7 +208,7 @@ class CentroidEnv:
         self.time_limit_s = float(time_limit_s)
         self.settle_hold_s = None if settle_hold_s is None else float(settle_hold_s)
         self.tracking_window_s, self.terminate_on_collision = float(tracking_window_s), bool(terminate_on_collision)
-        self.collision_margin = float(collision_margin)
+        self.collision_margin, self.collision_credit = float(collision_margin), collision_credit
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.tracking_sigma, self.record = float(tracking_sigma), bool(record)
@@ -307,12 +317,15 @@ class CentroidEnv:
         terms = reward_terms(d_before, d, penalised, a, success and self.done, self.dt, self.scales,
                              self.tracking_sigma)
         r = float(sum(terms.values()))
-        self.ep_return += r
+        self.ep_return += r                             # the mean over robots for either credit
+        rewards = np.full(R, r)
+        if self.collision_credit == "own":              # the shared term out, each robot's own in
+            rewards += self.scales["collision"] * self.dt * penalised - terms["collision"]
         if self.record:
             self._snaps.append(w.snapshot())
         info = dict(self.episode_metrics(), reward_terms=terms, centroid_error_m=d, too_close=too_close,
                     step_min_distance_m=dmin)
-        return (self._obs(), np.full(R, r), np.full(R, terminated), np.full(R, truncated), info)
+        return (self._obs(), rewards, np.full(R, terminated), np.full(R, truncated), info)
 
     def episode_metrics(self):
         """Metrics of the episode so far (for ``info["episodes"]`` of the batch); see the module docstring."""

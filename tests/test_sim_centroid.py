@@ -163,6 +163,32 @@ def test_collision_margin_penalises_before_the_constraint_but_is_not_a_collision
             cen(collision_margin=bad)
 
 
+def test_own_collision_credit_charges_only_the_robots_that_came_too_close():
+    """collision_credit="own": the close pair pays scale * dt each, the far robot nothing; the mean
+    over robots (the logged term and the episode return) is the team form's value."""
+    pos, yaw, goal = [[-0.7, 0.0], [0.7, 0.0], [0.0, 6.0]], [0.0, 0.0, 0.0], [0.0, 2.0]
+    still = np.zeros((3, 3))
+    team, own = cen(), cen(collision_credit="own")
+    team.reset_to(pos, yaw, goal)
+    own.reset_to(pos, yaw, goal)
+    _, r_team, *_, i_team = team.step(still)
+    _, r_own, *_, i_own = own.step(still)
+    assert i_team["too_close"].tolist() == [True, True, False]
+    assert np.all(r_team == r_team[0])                                      # shared
+    assert i_own["reward_terms"] == pytest.approx(i_team["reward_terms"])
+    assert i_team["reward_terms"]["collision"] == pytest.approx(-5.0 * 0.1 * 2 / 3)
+    rest = r_team[0] - i_team["reward_terms"]["collision"]                  # every other term is shared
+    assert r_own == pytest.approx([rest - 0.5, rest - 0.5, rest])
+    assert r_own.mean() == pytest.approx(r_team[0]) and own.ep_return == pytest.approx(team.ep_return)
+    # not shrinking with team size: a close pair of ten robots pays as much per robot as a pair of two
+    pair = cen(collision_credit="own")
+    pair.reset_to(pos[:2], yaw[:2], goal)
+    _, r_pair, *_, i_pair = pair.step(still[:2])
+    assert r_pair - (r_pair.mean() - i_pair["reward_terms"]["collision"]) == pytest.approx([-0.5, -0.5])
+    with pytest.raises(ValueError, match="collision_credit"):
+        cen(collision_credit="shared")
+
+
 # ---- success, episode end, metrics --------------------------------------------------------
 def test_success_needs_centroid_within_0_1_m_at_the_end_and_no_collision():
     env = cen(time_limit_s=0.5)
