@@ -142,6 +142,9 @@ def add_arguments(parser):
     parser.add_argument("--collision-margin", type=float, default=None, metavar="M",
                         help="centroid: the collision penalty starts M m beyond the 1.6 m constraint (default 0; "
                              "success is still judged at 1.6 m; training only, like --terminate-on-collision)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="centroid: training episodes of S s (default 45; compare-mpc's trials are 15 s; "
+                             "training only)")
     parser.add_argument("--collision-credit", choices=COLLISION_CREDITS, default=None,
                         help="centroid: 'team' (the collision cost shared by every robot, the default) or 'own' "
                              "(each robot pays for the decisions in which it came too close; the team total is "
@@ -219,6 +222,8 @@ def env_options_from_args(args) -> dict:
         opts["collision_margin"] = float(args.collision_margin)
     if args.task == "centroid" and getattr(args, "collision_credit", None):
         opts["collision_credit"] = args.collision_credit
+    if args.task == "centroid" and getattr(args, "time_limit", None) is not None:
+        opts["time_limit_s"] = float(args.time_limit)
     if args.task in ("navigation", "centroid"):
         scales = _reward_scales(getattr(args, "reward_scale", None))
         if scales:
@@ -323,8 +328,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
-                "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit", "dtype",
-                "seed", "opponents", "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size",
+                "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit", "time_limit",
+                "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
                 "init_policy") + tuple(
@@ -422,6 +427,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--collision-margin: only for centroid")
     if args.collision_credit and args.task != "centroid":
         raise ValueError("--collision-credit: only for centroid")
+    if args.time_limit is not None and args.task != "centroid":
+        raise ValueError("--time-limit: only for centroid")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
     strengths = ((args.mix_bot_strength_min, args.mix_bot_strength_max, args.mix_bot_strength_step,

@@ -231,8 +231,8 @@ def test_train_packing_validates_on_4_by_4_full_range_and_centroid_refuses(tmp_p
 
 
 def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp_path, capsys):
-    """--terminate-on-collision, --collision-margin, --collision-credit and --reward-scale are centroid
-    training options (stored in run.json and the policy); compare-mpc runs every trial to its time limit
+    """--terminate-on-collision, --collision-margin, --collision-credit, --time-limit and --reward-scale
+    are centroid training options (stored in run.json and the policy); compare-mpc runs every trial to its time limit
     without them; other tasks refuse them."""
     import json
     from multientity.cmd_compare_mpc import _centroid_policy
@@ -240,16 +240,20 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
     assert cli.main(["train", "centroid", "--iterations", "1", "--envs", "2", "--steps-per-env", "8",
                      "--num-mini-batches", "2", "--num-learning-epochs", "1", "--robots", "2",
                      "--terminate-on-collision", "--reward-scale", "collision=-50", "--collision-margin", "0.2",
-                     "--collision-credit", "own", "--out", str(out)]) == 0
+                     "--collision-credit", "own", "--time-limit", "15", "--out", str(out)]) == 0
     opts = json.loads((out / "run.json").read_text())["env_options"]
     assert opts["terminate_on_collision"] is True and opts["reward_scales"] == {"collision": -50.0}
-    assert opts["collision_margin"] == 0.2 and opts["collision_credit"] == "own"
+    assert opts["collision_margin"] == 0.2 and opts["collision_credit"] == "own" and opts["time_limit_s"] == 15.0
+    assert json.loads((out / "run.json").read_text())["settings"]["time_limit"] == 15.0
     _, env_opts = _centroid_policy(out / "policy.npz")
-    assert not {"terminate_on_collision", "reward_scales", "collision_margin", "collision_credit"} & set(env_opts)
+    assert not {"terminate_on_collision", "reward_scales", "collision_margin", "collision_credit",
+                "time_limit_s"} & set(env_opts)
     for bad, msg in ((["packing", "--reward-scale", "collision=-5"], "--reward-scale: only for navigation"),
                      (["navigation", "--terminate-on-collision"], "--terminate-on-collision: only for centroid"),
                      (["soccer", "--collision-margin", "0.2"], "--collision-margin: only for centroid"),
                      (["navigation", "--collision-credit", "own"], "--collision-credit: only for centroid"),
+                     (["soccer", "--time-limit", "15"], "--time-limit: only for centroid"),
+                     (["centroid", "--time-limit", "0"], "time_limit_s must be"),
                      (["centroid", "--collision-margin", "-1"], "collision_margin must be"),
                      (["centroid", "--reward-scale", "bogus=1"], "unknown terms")):
         err = _error_line(capsys, ["train"] + bad + ["--iterations", "1", "--out", str(tmp_path / "bad")])

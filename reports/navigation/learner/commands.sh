@@ -319,3 +319,13 @@ python reports/navigation/learner/round10/finals.py "stage 1 at half the learnin
 multientity compare-runs "round 5 recipe (stage 1 of the shipped one), one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" \
   "switch at 1,000 (a)=$R11D/ts_s0,$R11D/ts_s1" "stage 1 at half the learning rate (b)=$R11D/lowlr_s0,$R11D/lowlr_s1,$R11D/lowlr_s2" \
   --every-minutes 5 --out $R11D/recipes_success_rate.md
+
+# ---- round 12 (session 16): the centroid's collision cost charged to the robot that comes too close ----
+# round 8's recipe (collision -50) with --collision-credit own; three seeds side by side on the 2 cores
+R12D=reports/navigation/learner/round12
+C12="multientity train centroid --encoder gee --iterations 1000 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --collision-credit own"
+for s in 0 1 2; do $C12 --seed $s --out runs/s16/centroid_own_s$s & done; wait
+for s in 0 1 2; do multientity compare-mpc --checkpoint runs/s16/centroid_own_s$s/policy.npz --scaling --no-gif --out runs/s16/cmp_centroid_own_s$s; done
+# (each run's logs, policy.npz and compare_mpc.md (= cmp_centroid_own_sN/centroid.md) copied to $R12D/centroid_own_sN/)
+python $R12D/centroid_recipes.py > $R12D/centroid_recipes.md
+python reports/navigation/learner/round8/centroid_failures.py $R12D/centroid_own_s0/policy.npz $R12D/centroid_own_s1/policy.npz $R12D/centroid_own_s2/policy.npz > $R12D/centroid_failures.md

@@ -28,14 +28,14 @@ def training(path):
         return {int(r["iteration"]): 100 * float(r["success_rate"]) for r in csv.DictReader(f) if r["success_rate"]}
 
 
-def main():
+def main(recipes=RECIPES):
     cols = list(range(200, 1001, 200))
     print("Centroid recipes, 3 seeds each, final checkpoints (Beta mean); written by `centroid_recipes.py`.\n")
     print("| recipe | seed | 4 robots: success | tracking (m) | min distance (m) | 10 robots (unseen): success | "
           "tracking (m) | min distance (m) | training success at it " + " / ".join(map(str, cols)) + " (%) |")
     print("|---|---|---|---|---|---|---|---|---|")
     spread = []
-    for label, folders in RECIPES:
+    for label, folders in recipes:
         ok = {4: [], 10: []}
         for k, folder in enumerate(folders):
             r = mpc_rows(folder / "compare_mpc.md")
