@@ -320,12 +320,25 @@ multientity compare-runs "round 5 recipe (stage 1 of the shipped one), one core 
   "switch at 1,000 (a)=$R11D/ts_s0,$R11D/ts_s1" "stage 1 at half the learning rate (b)=$R11D/lowlr_s0,$R11D/lowlr_s1,$R11D/lowlr_s2" \
   --every-minutes 5 --out $R11D/recipes_success_rate.md
 
-# ---- round 12 (session 16): the centroid's collision cost charged to the robot that comes too close ----
-# round 8's recipe (collision -50) with --collision-credit own; three seeds side by side on the 2 cores
+# ---- round 12 (session 16): the centroid's 1.6 m constraint: who pays for a close pair, episode length, team size ----
+# (a) round 8's recipe (collision -50) with --collision-credit own; three seeds side by side on the 2 cores
 R12D=reports/navigation/learner/round12
 C12="multientity train centroid --encoder gee --iterations 1000 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --collision-credit own"
+C12T="multientity train centroid --encoder gee --iterations 1000 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --time-limit 15"
 for s in 0 1 2; do $C12 --seed $s --out runs/s16/centroid_own_s$s & done; wait
 for s in 0 1 2; do multientity compare-mpc --checkpoint runs/s16/centroid_own_s$s/policy.npz --scaling --no-gif --out runs/s16/cmp_centroid_own_s$s; done
 # (each run's logs, policy.npz and compare_mpc.md (= cmp_centroid_own_sN/centroid.md) copied to $R12D/centroid_own_sN/)
 python $R12D/centroid_recipes.py > $R12D/centroid_recipes.md
 python reports/navigation/learner/round8/centroid_failures.py $R12D/centroid_own_s0/policy.npz $R12D/centroid_own_s1/policy.npz $R12D/centroid_own_s2/policy.npz > $R12D/centroid_failures.md
+# when the constraint breaks (compare-mpc's trials): every final policy of rounds 8, 9 and 12, and a picture of the shipped one's
+python $R12D/centroid_when.py reports/centroid/previous_round8/policy.npz reports/navigation/learner/round8/centroid_col50_s{1,2}/policy.npz \
+  reports/navigation/learner/round9/centroid_m02_s{0,1,2}/policy.npz $R12D/centroid_own_s{0,1,2}/policy.npz $R12D/centroid_t15_s{0,1,2}/policy.npz \
+  > $R12D/centroid_when.md
+python $R12D/centroid_start.py reports/centroid/previous_round8/policy.npz $R12D/centroid_start_round8.png
+# (b) training episodes of 15 s (compare-mpc's trial length; 45 s before): three times as many starts per agent-step
+for s in 0 1 2; do $C12T --seed $s --out runs/s16/centroid_t15_s$s & done; wait
+# (c) the same with 1-10 robots in training, so that 10 is a seen count
+for s in 0 1 2; do $C12T --robots 1-10 --seed $s --out runs/s16/centroid_t15r10_s$s & done; wait
+for r in t15 t15r10; do for s in 0 1 2; do
+  multientity compare-mpc --checkpoint runs/s16/centroid_${r}_s$s/policy.npz --scaling --no-gif --out runs/s16/cmp_centroid_${r}_s$s; done; done
+python $R12D/centroid_recipes.py > $R12D/centroid_recipes.md
