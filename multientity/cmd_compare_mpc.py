@@ -132,6 +132,12 @@ def _centroid_policy(ckpt):
     return policy, {k: v for k, v in extra.get("env_options", {}).items() if k not in training_only}
 
 
+def _trained_max(ckpt) -> int:
+    """The largest robot count the centroid policy in ``ckpt`` trained with (its run's ``n_robots``)."""
+    n = load_policy(ckpt).spec.get("extra", {}).get("env_options", {}).get("n_robots", (1, 6))
+    return int(n[1]) if isinstance(n, (list, tuple)) else int(n)
+
+
 def _run_trials(args, episode, media, t_start):
     """RL and MPC over ``args.trials`` seeded episodes per robot count (GIFs of R = 4, trial 0).
     Returns rows {(name, R): {metric: [per trial]}} and the same keyed "name_R" for the JSON."""
@@ -233,7 +239,7 @@ def _report(args, rows, scaling, t_start, spread=None):
          "|---|---|---|" + "---|" * len(METRICS) + "---|"]
     for R in args.robots:
         for name in ("rl", "mpc"):
-            L += _table_rows(name, R, rows[(name, R)])
+            L += _table_rows(name, R, rows[(name, R)], _trained_max(args.checkpoint))
     L += ["", "Success: centroid within 0.1 m at the end and no pair ever closer than 1.6 m (robot centres).", ""]
     if spread:
         L += _spread_rows(args, rows, spread)
@@ -273,9 +279,10 @@ def _spread_rows(args, rows, spread):
     return L
 
 
-def _table_rows(name, R, r):
-    """The table row of controller ``name`` at R robots, and the paper's row below it if it has one."""
-    out = [f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if name == 'rl' and R > 6 else ''}"
+def _table_rows(name, R, r, trained_max=6):
+    """The table row of controller ``name`` at R robots, and the paper's row below it if it has one;
+    an RL row with more robots than the policy trained with (``trained_max``) is marked unseen."""
+    out = [f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if name == 'rl' and R > trained_max else ''}"
            f" | {sum(r['success'])}/{len(r['success'])} | "
            + " | ".join(_fmt(r[m], f) for m, _, f in METRICS)
            + f" | {min(r['min_distance_m']):.3f} |"]

@@ -248,6 +248,11 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
     _, env_opts = _centroid_policy(out / "policy.npz")
     assert not {"terminate_on_collision", "reward_scales", "collision_margin", "collision_credit",
                 "time_limit_s"} & set(env_opts)
+    # compare-mpc runs it (its own trial length) and marks the robot counts it never trained with
+    assert cli.main(["compare-mpc", "--checkpoint", str(out / "policy.npz"), "--trials", "1", "--robots", "2", "3",
+                     "--time-limit", "0.3", "--scaling", "--no-gif", "--out", str(tmp_path / "cmp")]) == 0
+    rows = [x for x in (tmp_path / "cmp" / "centroid.md").read_text().splitlines() if x.startswith("| RL (GEE)")]
+    assert rows[0].startswith("| RL (GEE) | 2 |") and rows[1].startswith("| RL (GEE) | 3 (unseen) |")
     for bad, msg in ((["packing", "--reward-scale", "collision=-5"], "--reward-scale: only for navigation"),
                      (["navigation", "--terminate-on-collision"], "--terminate-on-collision: only for centroid"),
                      (["soccer", "--collision-margin", "0.2"], "--collision-margin: only for centroid"),
