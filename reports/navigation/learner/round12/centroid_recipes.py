@@ -25,3 +25,5 @@ T15R10 = ("collision -50, 15-s episodes, 1-10 robots (--time-limit 15 --robots 1
 
 if __name__ == "__main__":
     main(RECIPES + tuple(r for r in (OWN, T15, T15R10) if all((f / "compare_mpc.md").is_file() for f in r[1])))
+    print("\n(The table's header says 10 robots are unseen, as they are for every recipe but the last: the one "
+          "trained with 1-10 robots has seen 10.)")
