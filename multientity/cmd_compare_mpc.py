@@ -237,9 +237,10 @@ def _report(args, rows, scaling, t_start, spread=None):
          "are cheap. Machine: 2 shared cores; timings are noisy.", "",
          "| controller | robots | success | " + " | ".join(h for _, h, _ in METRICS) + " | min distance (m) |",
          "|---|---|---|" + "---|" * len(METRICS) + "---|"]
+    trained_max = _trained_max(args.checkpoint)
     for R in args.robots:
         for name in ("rl", "mpc"):
-            L += _table_rows(name, R, rows[(name, R)], _trained_max(args.checkpoint))
+            L += _table_rows(name, R, rows[(name, R)], trained_max)
     L += ["", "Success: centroid within 0.1 m at the end and no pair ever closer than 1.6 m (robot centres).", ""]
     if spread:
         L += _spread_rows(args, rows, spread)

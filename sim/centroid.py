@@ -58,7 +58,8 @@ the same for every robot (but see ``collision_credit`` below), per decision
   robot i pays ``scale * dt`` for a decision in which *it* came too close, and
   ``info["reward_terms"]["collision"]`` is the mean over robots, which equals
   the team form's value -- the team total is unchanged, only who pays
-  differs (the paper's reward table charges the robot that collides),
+  differs (the paper's navigation reward table charges the robot that
+  collides),
 - ``action`` [-0.01]: ``dt *`` mean over robots of ``|a / a_max|^2``
   (normalised command, squared): a small effort penalty.
 

@@ -63,7 +63,8 @@ def main():
         ax.set_aspect("equal")
         ax.set_xlabel("x (m, world)")
         ax.set_ylabel("y (m, world)")
-    fig.suptitle(f"{pathlib.Path(args.checkpoint).name}, {args.robots} robots: first {SHOW_S:g} s of the trials "
+    ckpt = pathlib.Path(args.checkpoint)
+    fig.suptitle(f"{ckpt.parent.name}/{ckpt.name}, {args.robots} robots: first {SHOW_S:g} s of the trials "
                  "with a close pair", fontsize=10)
     fig.tight_layout()
     fig.savefig(args.out, dpi=90)
