@@ -109,7 +109,7 @@ def run(args) -> int:
     scaling = _time_scaling(args, episode)
     if scaling:
         _plot_scaling(scaling, media)
-    L = _report(args, rows, scaling, t_start, spread)
+    L = _report(args, rows, scaling, t_start, spread, trained_max=_trained_max(policy))
     write_text_atomic(media / "results.json", json.dumps(
         {"trials": trials, "scaling_ms": {str(k): v for k, v in scaling.items()},
          "settings": {k: v for k, v in vars(args).items() if not k.startswith("_")}}, indent=1))
@@ -132,9 +132,9 @@ def _centroid_policy(ckpt):
     return policy, {k: v for k, v in extra.get("env_options", {}).items() if k not in training_only}
 
 
-def _trained_max(ckpt) -> int:
-    """The largest robot count the centroid policy in ``ckpt`` trained with (its run's ``n_robots``)."""
-    n = load_policy(ckpt).spec.get("extra", {}).get("env_options", {}).get("n_robots", (1, 6))
+def _trained_max(policy) -> int:
+    """The largest robot count a loaded centroid policy trained with (its run's ``n_robots``)."""
+    n = policy.spec.get("extra", {}).get("env_options", {}).get("n_robots", (1, 6))
     return int(n[1]) if isinstance(n, (list, tuple)) else int(n)
 
 
@@ -223,8 +223,8 @@ def _plot_scaling(scaling, media):
     save_figure(fig, media / "compute_vs_robots.png", dpi=90)
 
 
-def _report(args, rows, scaling, t_start, spread=None):
-    """The lines of reports/centroid.md."""
+def _report(args, rows, scaling, t_start, spread=None, trained_max=6):
+    """The lines of reports/centroid.md; RL rows above ``trained_max`` robots are marked unseen."""
     L = ["# Centroid control: RL vs MPC", "",
          f"Written by `multientity compare-mpc` from `{checkout_relative(args.checkpoint)}`"
          + (" with `--spread " + " ".join(checkout_relative(p) for p in args.spread) + "`" if args.spread else "")
@@ -237,7 +237,6 @@ def _report(args, rows, scaling, t_start, spread=None):
          "are cheap. Machine: 2 shared cores; timings are noisy.", "",
          "| controller | robots | success | " + " | ".join(h for _, h, _ in METRICS) + " | min distance (m) |",
          "|---|---|---|" + "---|" * len(METRICS) + "---|"]
-    trained_max = _trained_max(args.checkpoint)
     for R in args.robots:
         for name in ("rl", "mpc"):
             L += _table_rows(name, R, rows[(name, R)], trained_max)
