@@ -127,8 +127,8 @@ def _centroid_policy(ckpt):
     if extra.get("task") != "centroid":
         raise ValueError(f"{ckpt}: a policy for task {extra.get('task')!r}; compare-mpc needs a centroid policy")
     # training-only options: every trial runs to its time limit and is scored by the same metrics
-    training_only = ("n_robots", "terminate_on_collision", "collision_margin", "collision_credit", "reward_scales",
-                     "time_limit_s")
+    training_only = ("n_robots", "terminate_on_collision", "collision_margin", "collision_credit", "collision_shape",
+                     "reward_scales", "time_limit_s")
     return policy, {k: v for k, v in extra.get("env_options", {}).items() if k not in training_only}
 
 

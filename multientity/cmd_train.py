@@ -48,7 +48,7 @@ from multientity.evaluation import DEMO_GOALS, SampledActions, fits_demo_setting
 from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
-from sim.centroid import COLLISION_CREDITS
+from sim.centroid import COLLISION_CREDITS, COLLISION_SHAPES
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
 from sim.soccer import SHAPING_POINTS
 
@@ -149,6 +149,10 @@ def add_arguments(parser):
                         help="centroid: 'team' (the collision cost shared by every robot, the default) or 'own' "
                              "(each robot pays for the decisions in which it came too close; the team total is "
                              "the same; training only)")
+    parser.add_argument("--collision-shape", choices=COLLISION_SHAPES, default=None,
+                        help="centroid: 'step' (a robot within 1.6 m + --collision-margin pays the full collision "
+                             "cost, the default) or 'ramp' (its cost grows linearly from 0 at 1.6 m + the margin "
+                             "to the full cost at 1.6 m; needs --collision-margin > 0; training only)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
                         help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
@@ -222,6 +226,8 @@ def env_options_from_args(args) -> dict:
         opts["collision_margin"] = float(args.collision_margin)
     if args.task == "centroid" and getattr(args, "collision_credit", None):
         opts["collision_credit"] = args.collision_credit
+    if args.task == "centroid" and getattr(args, "collision_shape", None):
+        opts["collision_shape"] = args.collision_shape
     if args.task == "centroid" and getattr(args, "time_limit", None) is not None:
         opts["time_limit_s"] = float(args.time_limit)
     if args.task in ("navigation", "centroid"):
@@ -328,8 +334,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
-                "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit", "time_limit",
-                "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size",
+                "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
+                "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
                 "init_policy") + tuple(
@@ -427,6 +433,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--collision-margin: only for centroid")
     if args.collision_credit and args.task != "centroid":
         raise ValueError("--collision-credit: only for centroid")
+    if args.collision_shape and args.task != "centroid":
+        raise ValueError("--collision-shape: only for centroid")
     if args.time_limit is not None and args.task != "centroid":
         raise ValueError("--time-limit: only for centroid")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):

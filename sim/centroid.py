@@ -54,8 +54,13 @@ the same for every robot (but see ``collision_credit`` below), per decision
   the decision (``collision_margin`` = 0 m by default; a margin makes the
   penalty start before the constraint is broken, as the MPC plans with a
   larger distance than it is judged by; success and the metrics still use
-  ``min_distance``). With ``collision_credit="own"`` this term is not shared:
-  robot i pays ``scale * dt`` for a decision in which *it* came too close, and
+  ``min_distance``). With ``collision_shape="ramp"`` a robot's share grows
+  linearly as it closes in instead of jumping: it counts
+  ``clip((min_distance + collision_margin - d) / collision_margin, 0, 1)``
+  of a robot, ``d`` its smallest distance to another robot over the
+  decision's physics steps (0 at the margin's edge, 1 at ``min_distance`` and
+  below; needs a margin > 0). With ``collision_credit="own"`` this term is not shared:
+  robot i pays ``scale * dt`` (times its ramp share) for a decision in which *it* came too close, and
   ``info["reward_terms"]["collision"]`` is the mean over robots, which equals
   the team form's value -- the team total is unchanged, only who pays
   differs (the paper's navigation reward table charges the robot that
@@ -100,6 +105,7 @@ from .world import CMD_HIGH, CMD_LOW, World
 DEFAULT_SCALES = {"progress": 1.0, "tracking": 2.0, "termination": 10.0, "collision": -5.0,
                   "action": -0.01}
 COLLISION_CREDITS = ("team", "own")                     # who pays the collision term (see the module docstring)
+COLLISION_SHAPES = ("step", "ramp")                     # how a robot's collision share depends on its distance
 
 
 def spawn(rng, n_robots, spawn_distance=(5.0, 15.0), separation=2.0, cluster_radius=None, goal=(0.0, 0.0)):
@@ -139,7 +145,8 @@ def reward_terms(d_before, d_after, too_close, actions, success, dt=0.1, scales=
     """Team reward terms of one decision, already multiplied by their scales.
 
     d_before, d_after: centroid-goal distance (m) before/after the decision;
-    too_close (R,) bool: robot came closer than min_distance to another robot;
+    too_close (R,) bool, or float shares in [0, 1]: robot came closer than min_distance to another robot
+    (how much of a robot it counts for the collision term);
     actions (R, 3) the body-frame commands after clipping; success: bool, True
     only on the last decision of a successful episode. Returns dict term -> float.
     """
@@ -149,7 +156,7 @@ def reward_terms(d_before, d_after, too_close, actions, success, dt=0.1, scales=
     return {"progress": sc["progress"] * float(d_before - d_after),
             "tracking": sc["tracking"] * dt * float(np.exp(-(d_after / tracking_sigma) ** 2)),
             "termination": sc["termination"] * float(success),
-            "collision": sc["collision"] * dt * float(np.count_nonzero(too_close)) / R,
+            "collision": sc["collision"] * dt * float(np.sum(too_close)) / R,
             "action": sc["action"] * dt * float((a * a).sum()) / R}
 
 
@@ -165,7 +172,10 @@ class CentroidEnv:
     ``collision_margin`` m (0: how far beyond ``min_distance`` the collision
     penalty starts), ``collision_credit`` ("team": the collision cost shared
     by all robots, as shipped; "own": each robot pays for its own close
-    approaches), ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
+    approaches), ``collision_shape`` ("step": a robot inside the margin counts
+    fully, as shipped; "ramp": its share grows linearly from 0 at the
+    margin's edge to 1 at ``min_distance``; needs ``collision_margin`` > 0),
+    ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
     ``tracking_sigma`` m, ``record`` (keep snapshots for :meth:`render`).
     """
 
@@ -175,7 +185,8 @@ class CentroidEnv:
     def __init__(self, n_robots=(1, 6), seed=None, spawn_distance=(5.0, 15.0), spawn_separation=2.0,
                  cluster_radius=None, min_distance=1.6, success_radius=0.1, time_limit_s=45.0,
                  settle_hold_s=None, tracking_window_s=1.0, terminate_on_collision=False,
-                 collision_margin=0.0, collision_credit="team", comm_radius=None, reward_scales=None,
+                 collision_margin=0.0, collision_credit="team", collision_shape="step", comm_radius=None,
+                 reward_scales=None,
                  tracking_sigma=0.25, record=True):
         self.robot_range = _count_range("n_robots", n_robots, 1, 16)
         try:
@@ -194,6 +205,10 @@ class CentroidEnv:
             raise ValueError(f"collision_margin must be a finite number >= 0 (m), got {collision_margin!r}")
         if collision_credit not in COLLISION_CREDITS:
             raise ValueError(f"collision_credit must be one of {COLLISION_CREDITS}, got {collision_credit!r}")
+        if collision_shape not in COLLISION_SHAPES:
+            raise ValueError(f"collision_shape must be one of {COLLISION_SHAPES}, got {collision_shape!r}")
+        if collision_shape == "ramp" and not collision_margin > 0:
+            raise ValueError("collision_shape='ramp' needs collision_margin > 0 (m): the ramp's width")
         if not float(spawn_separation) >= float(min_distance):
             raise ValueError(f"spawn_separation must be >= min_distance={min_distance}, got {spawn_separation!r}")
         if settle_hold_s is not None and not float(settle_hold_s) > 0:
@@ -210,6 +225,7 @@ class CentroidEnv:
         self.settle_hold_s = None if settle_hold_s is None else float(settle_hold_s)
         self.tracking_window_s, self.terminate_on_collision = float(tracking_window_s), bool(terminate_on_collision)
         self.collision_margin, self.collision_credit = float(collision_margin), collision_credit
+        self.collision_shape = collision_shape
         self.comm_radius = None if comm_radius is None else float(comm_radius)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.tracking_sigma, self.record = float(tracking_sigma), bool(record)
@@ -284,9 +300,8 @@ class CentroidEnv:
         w.clear_contacts()
         d_before = self.errors[-1]
         too_close = np.zeros(R, dtype=bool)
-        penalised = np.zeros(R, dtype=bool)             # closer than min_distance + collision_margin
+        near2 = np.full(R, np.inf)                      # each robot's smallest squared distance to another, m^2
         c_prev, lim2, dmin = self.centroid, self.min_distance ** 2, np.inf
-        pen2 = (self.min_distance + self.collision_margin) ** 2
         for _ in range(self.decimation):                # physics steps one by one: distances at 50 Hz
             w.step(1)
             c = w.robot_pos.mean(0)
@@ -295,10 +310,15 @@ class CentroidEnv:
             if R > 1:
                 dd = pair_sq_distances(w.robot_pos)
                 too_close |= (dd < lim2).any(1)
-                penalised |= (dd < pen2).any(1)
+                near2 = np.minimum(near2, dd.min(1))
                 dmin = min(dmin, float(dd.min()))
         dmin = float(np.sqrt(dmin))
         self.min_dist = min(self.min_dist, dmin)
+        edge = self.min_distance + self.collision_margin
+        if self.collision_shape == "ramp":              # each robot's share of the collision term, in [0, 1]
+            penalised = np.clip((edge - np.sqrt(near2)) / self.collision_margin, 0.0, 1.0)
+        else:                                           # closer than min_distance + collision_margin
+            penalised = near2 < edge ** 2
         self.centroid = c_prev
         self.steps += 1
         d = float(np.hypot(*(c_prev - self.goal)))

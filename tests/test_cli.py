@@ -240,14 +240,16 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
     assert cli.main(["train", "centroid", "--iterations", "1", "--envs", "2", "--steps-per-env", "8",
                      "--num-mini-batches", "2", "--num-learning-epochs", "1", "--robots", "2",
                      "--terminate-on-collision", "--reward-scale", "collision=-50", "--collision-margin", "0.2",
-                     "--collision-credit", "own", "--time-limit", "15", "--out", str(out)]) == 0
+                     "--collision-credit", "own", "--collision-shape", "ramp", "--time-limit", "15",
+                     "--out", str(out)]) == 0
     opts = json.loads((out / "run.json").read_text())["env_options"]
     assert opts["terminate_on_collision"] is True and opts["reward_scales"] == {"collision": -50.0}
     assert opts["collision_margin"] == 0.2 and opts["collision_credit"] == "own" and opts["time_limit_s"] == 15.0
+    assert opts["collision_shape"] == "ramp"
     assert json.loads((out / "run.json").read_text())["settings"]["time_limit"] == 15.0
     _, env_opts = _centroid_policy(out / "policy.npz")
     assert not {"terminate_on_collision", "reward_scales", "collision_margin", "collision_credit",
-                "time_limit_s"} & set(env_opts)
+                "collision_shape", "time_limit_s"} & set(env_opts)
     # compare-mpc runs it (its own trial length) and marks the robot counts it never trained with
     assert cli.main(["compare-mpc", "--checkpoint", str(out / "policy.npz"), "--trials", "1", "--robots", "2", "3",
                      "--time-limit", "0.3", "--scaling", "--no-gif", "--out", str(tmp_path / "cmp")]) == 0
@@ -258,6 +260,8 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
                      (["soccer", "--collision-margin", "0.2"], "--collision-margin: only for centroid"),
                      (["navigation", "--collision-credit", "own"], "--collision-credit: only for centroid"),
                      (["soccer", "--time-limit", "15"], "--time-limit: only for centroid"),
+                     (["navigation", "--collision-shape", "ramp"], "--collision-shape: only for centroid"),
+                     (["centroid", "--collision-shape", "ramp"], "needs collision_margin > 0"),
                      (["centroid", "--time-limit", "0"], "time_limit_s must be"),
                      (["centroid", "--collision-margin", "-1"], "collision_margin must be"),
                      (["centroid", "--reward-scale", "bogus=1"], "unknown terms")):

@@ -163,6 +163,39 @@ def test_collision_margin_penalises_before_the_constraint_but_is_not_a_collision
             cen(collision_margin=bad)
 
 
+def test_ramp_collision_shape_grows_linearly_as_a_pair_closes_in():
+    """collision_shape="ramp": a robot's share is (1.6 + M - d) / M clipped to [0, 1], d its nearest
+    neighbour's distance, so 0 at the margin's edge, 1/2 half way in, 1 at 1.6 m; not a collision."""
+    still = np.zeros((3, 3))
+    goal = [0.0, 2.0]
+    # robots 0 and 1 are 1.7 m apart (half way into a 0.2 m margin), robot 2 is 2.7 m from robot 1
+    pos, yaw = [[-0.85, 0.0], [0.85, 0.0], [0.85, 2.7]], [0.0, 0.0, 0.0]
+    ramp = cen(collision_margin=0.2, collision_shape="ramp")
+    ramp.reset_to(pos, yaw, goal)
+    _, r, *_, info = ramp.step(still)
+    assert info["reward_terms"]["collision"] == pytest.approx(-5.0 * 0.1 * (0.5 + 0.5 + 0.0) / 3)
+    assert not info["too_close"].any() and info["collisions"] == 0
+    step = cen(collision_margin=0.2)                                       # the step form: both count fully
+    step.reset_to(pos, yaw, goal)
+    assert step.step(still)[4]["reward_terms"]["collision"] == pytest.approx(-5.0 * 0.1 * 2 / 3)
+    own = cen(collision_margin=0.2, collision_shape="ramp", collision_credit="own")
+    own.reset_to(pos, yaw, goal)
+    _, r_own, *_, i_own = own.step(still)
+    rest = r[0] - info["reward_terms"]["collision"]
+    assert r_own == pytest.approx([rest - 0.25, rest - 0.25, rest])         # each pays its own share
+    for d, share in ((1.5, 1.0), (1.6, 1.0), (1.75, 0.25), (1.8, 0.0), (2.5, 0.0)):
+        ramp.reset_to([[-d / 2, 0.0], [d / 2, 0.0]], [0.0, 0.0], goal)
+        got = ramp.step(still[:2])[4]["reward_terms"]["collision"]
+        assert got == pytest.approx(-5.0 * 0.1 * share, abs=1e-9), d
+    lone = cen(collision_margin=0.2, collision_shape="ramp", n_robots=1)      # no neighbour: no cost
+    lone.reset_to([[0.0, 0.0]], [0.0], goal)
+    assert lone.step(still[:1])[4]["reward_terms"]["collision"] == 0.0
+    with pytest.raises(ValueError, match="collision_shape must be"):
+        cen(collision_shape="linear")
+    with pytest.raises(ValueError, match="needs collision_margin > 0"):
+        cen(collision_shape="ramp")
+
+
 def test_own_collision_credit_charges_only_the_robots_that_came_too_close():
     """collision_credit="own": the close pair pays scale * dt each, the far robot nothing; the mean
     over robots (the logged term and the episode return) is the team form's value."""
