@@ -6,7 +6,8 @@ the concatenation ablation) on a batch of simulated environments.
     multientity train navigation --encoder gee --iterations 400 --seed 0 --out runs/navigation_gee
     multientity train navigation --encoder gee --validate-every 200 --seed 1 --out runs/nav_s1   # with validation
     multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 \
-        --reward-scale collision=-50 --time-limit 15 --out runs/centroid_gee   # the shipped centroid policy
+        --reward-scale collision=-50 --time-limit 15 --collision-margin 0.4 --collision-shape ramp \
+        --out runs/centroid_gee                                                 # the shipped centroid policy
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
     # the shipped navigation recipe in two stages, one command (multientity/two_stage.py):
     multientity train navigation --encoder gee --validate-every 100 --schedule linear --learning-rate 3e-4 \

@@ -342,3 +342,15 @@ for s in 0 1 2; do $C12T --robots 1-10 --seed $s --out runs/s16/centroid_t15r10_
 for r in t15 t15r10; do for s in 0 1 2; do
   multientity compare-mpc --checkpoint runs/s16/centroid_${r}_s$s/policy.npz --scaling --no-gif --out runs/s16/cmp_centroid_${r}_s$s; done; done
 python $R12D/centroid_recipes.py > $R12D/centroid_recipes.md
+
+# ---- round 13 (session 17): the centroid: 15-s episodes with 1-8 robots; a collision cost that ramps up ----
+R13D=reports/navigation/learner/round13
+# (d) round 12 (b) with 1-8 robots in training (10 stays unseen); three seeds side by side on the 2 cores
+for s in 0 1 2; do $C12T --robots 1-8 --seed $s --out runs/s17/centroid_t15r8_s$s & done; wait
+# (e) round 12 (b) with the collision cost as a ramp: 0 at 2.0 m (the spawn's separation), the full -50 at 1.6 m
+C13R="$C12T --collision-margin 0.4 --collision-shape ramp"
+for s in 0 1 2; do $C13R --seed $s --out runs/s17/centroid_ramp_s$s & done; wait
+for r in t15r8 ramp; do for s in 0 1 2; do
+  multientity compare-mpc --checkpoint runs/s17/centroid_${r}_s$s/policy.npz --scaling --no-gif --out runs/s17/cmp_centroid_${r}_s$s; done; done
+# (each run's logs, policy.npz and compare_mpc.md (= cmp_centroid_<r>_sN/centroid.md) copied to $R13D/centroid_<r>_sN/)
+python $R13D/centroid_recipes.py > $R13D/centroid_recipes.md
