@@ -336,7 +336,8 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
-                "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping", "ball_shaping_point", "pool_size",
+                "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
+                "ball_shaping_point", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
                 "init_policy") + tuple(

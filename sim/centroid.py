@@ -58,9 +58,11 @@ the same for every robot (but see ``collision_credit`` below), per decision
   linearly as it closes in instead of jumping: it counts
   ``clip((min_distance + collision_margin - d) / collision_margin, 0, 1)``
   of a robot, ``d`` its smallest distance to another robot over the
-  decision's physics steps (0 at the margin's edge, 1 at ``min_distance`` and
-  below; needs a margin > 0). With ``collision_credit="own"`` this term is not shared:
-  robot i pays ``scale * dt`` (times its ramp share) for a decision in which *it* came too close, and
+  decision's physics steps (0 at the margin's edge, 1 at ``min_distance``
+  and below; needs a margin > 0; the shipped policy trained with a 0.4 m
+  ramp). With ``collision_credit="own"`` this term is not shared: robot i
+  pays ``scale * dt`` (times its ramp share) for a decision in which *it*
+  came too close, and
   ``info["reward_terms"]["collision"]`` is the mean over robots, which equals
   the team form's value -- the team total is unchanged, only who pays
   differs (the paper's navigation reward table charges the robot that
@@ -172,8 +174,8 @@ class CentroidEnv:
     ``collision_margin`` m (0: how far beyond ``min_distance`` the collision
     penalty starts), ``collision_credit`` ("team": the collision cost shared
     by all robots, as shipped; "own": each robot pays for its own close
-    approaches), ``collision_shape`` ("step": a robot inside the margin counts
-    fully, as shipped; "ramp": its share grows linearly from 0 at the
+    approaches), ``collision_shape`` ("step", the default: a robot inside the
+    margin counts fully; "ramp": its share grows linearly from 0 at the
     margin's edge to 1 at ``min_distance``; needs ``collision_margin`` > 0),
     ``comm_radius`` m (None = all neighbours), ``reward_scales`` dict,
     ``tracking_sigma`` m, ``record`` (keep snapshots for :meth:`render`).
@@ -186,8 +188,7 @@ class CentroidEnv:
                  cluster_radius=None, min_distance=1.6, success_radius=0.1, time_limit_s=45.0,
                  settle_hold_s=None, tracking_window_s=1.0, terminate_on_collision=False,
                  collision_margin=0.0, collision_credit="team", collision_shape="step", comm_radius=None,
-                 reward_scales=None,
-                 tracking_sigma=0.25, record=True):
+                 reward_scales=None, tracking_sigma=0.25, record=True):
         self.robot_range = _count_range("n_robots", n_robots, 1, 16)
         try:
             lo, hi = float(spawn_distance[0]), float(spawn_distance[1])

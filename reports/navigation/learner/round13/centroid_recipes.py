@@ -15,7 +15,8 @@ import pathlib
 
 HERE = pathlib.Path(__file__).resolve().parent
 # Round 12's script has this file's name (and imports round 9's, a third one), so load it by path.
-_spec = importlib.util.spec_from_file_location("round12_centroid_recipes", HERE.parent / "round12" / "centroid_recipes.py")
+_spec = importlib.util.spec_from_file_location("round12_centroid_recipes",
+                                               HERE.parent / "round12" / "centroid_recipes.py")
 round12 = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(round12)
 
