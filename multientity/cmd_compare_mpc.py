@@ -223,7 +223,7 @@ def _plot_scaling(scaling, media):
     save_figure(fig, media / "compute_vs_robots.png", dpi=90)
 
 
-def _report(args, rows, scaling, t_start, spread=None, trained_max=6):
+def _report(args, rows, scaling, t_start, spread, trained_max):
     """The lines of reports/centroid.md; RL rows above ``trained_max`` robots are marked unseen."""
     L = ["# Centroid control: RL vs MPC", "",
          f"Written by `multientity compare-mpc` from `{checkout_relative(args.checkpoint)}`"
@@ -279,7 +279,7 @@ def _spread_rows(args, rows, spread):
     return L
 
 
-def _table_rows(name, R, r, trained_max=6):
+def _table_rows(name, R, r, trained_max):
     """The table row of controller ``name`` at R robots, and the paper's row below it if it has one;
     an RL row with more robots than the policy trained with (``trained_max``) is marked unseen."""
     out = [f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if name == 'rl' and R > trained_max else ''}"

@@ -147,8 +147,8 @@ def reward_terms(d_before, d_after, too_close, actions, success, dt=0.1, scales=
     """Team reward terms of one decision, already multiplied by their scales.
 
     d_before, d_after: centroid-goal distance (m) before/after the decision;
-    too_close (R,) bool, or float shares in [0, 1]: robot came closer than min_distance to another robot
-    (how much of a robot it counts for the collision term);
+    too_close (R,): each robot's share of the collision term -- bool (step form: it came within
+    min_distance + collision_margin m of another robot) or float in [0, 1] (ramp form);
     actions (R, 3) the body-frame commands after clipping; success: bool, True
     only on the last decision of a successful episode. Returns dict term -> float.
     """
