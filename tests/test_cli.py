@@ -349,6 +349,8 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     both = res["aware_vs_unaware_both_roles"]
     assert both["matches"] == 2 and both["win"] + both["draw"] + both["loss"] == 2
     assert "86.4%" in (out / "soccer.md").read_text()
+    # the header names every option that changes the report, so the line reruns it
+    assert "`multientity reproduce soccer --matches 1 --no-gif`" in (out / "soccer.md").read_text()
     assert both["decided"] == both["win"] + both["loss"]
     # the event search: one match per event, each row says whether and where it found one
     out2 = tmp_path / "rep2"
@@ -360,6 +362,7 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert [e["event"] for e in events] == ["pass", "rebound", "collision"]
     assert all(e["searched"] == 1 and (not e["found"] or (out2 / "soccer" / e["gif"]).is_file()) for e in events)
     assert "## Moments" in (out2 / "soccer.md").read_text() and (out2 / "soccer" / "aware_vs_unaware.gif").is_file()
+    assert "`multientity reproduce soccer --matches 1 --event-matches 1`" in (out2 / "soccer.md").read_text()
     capsys.readouterr()
     assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", u, "--event-matches", "-1",
                      "--out", str(tmp_path / "z")]) == 2

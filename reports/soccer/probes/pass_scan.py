@@ -1,0 +1,68 @@
+"""How often a soccer team passes: the report's pass detector over many single 3-v-3 matches.
+
+    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/pass_scan.py CKPT OPPONENT [--matches 150]
+
+OPPONENT is ``still``, ``bot`` or an unaware checkpoint (played with both categories empty, as in
+``multientity reproduce soccer``). Matches are seeded 10000 + k, as that command's event search
+seeds them, and played by its own ``record_match`` (Beta mean on both sides). Prints every match
+with a pass (``find_passes`` with its default 1.5 m of ball travel), the number of passes for
+three travel thresholds, and how many robots of the team touch the ball in a match: 1 means one
+robot did all the team's play.
+"""
+
+import argparse
+import pathlib
+import sys
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(ROOT))
+
+from multientity.cmd_reproduce_soccer import EVENT_SEED  # noqa: E402
+from multientity.soccer_events import find_passes, record_match, touch_runs  # noqa: E402
+from rl import load_policy  # noqa: E402
+
+THRESHOLDS_M = (0.5, 1.0, 1.5)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoint")
+    ap.add_argument("opponent", help="still, bot, or an unaware soccer checkpoint")
+    ap.add_argument("--matches", type=int, default=150)
+    args = ap.parse_args()
+    if args.matches < 1:
+        raise SystemExit(f"--matches must be >= 1, got {args.matches}")
+    team = load_policy(args.checkpoint)
+    opts = team.spec.get("extra", {}).get("env_options", {})
+    kw = dict(n_robots=3, n_opponents=3, observe_teammates=opts.get("observe_teammates", True),
+              observe_opponents=opts.get("observe_opponents", True))
+    if args.opponent in ("still", "bot"):
+        kw["opponent"] = args.opponent
+    else:
+        kw.update(opponent=load_policy(args.opponent), opponent_observe_teammates=False,
+                  opponent_observe_opponents=False)
+    passes = dict.fromkeys(THRESHOLDS_M, 0)
+    touchers = []
+    for k in range(args.matches):
+        seed = EVENT_SEED + k
+        env, trace = record_match(team, seed, kw)
+        A = trace["n_team"]
+        touchers.append(len({i for i, _, _ in touch_runs(trace["touch"]) if i < A}))
+        for m in THRESHOLDS_M:
+            passes[m] += len(find_passes(trace, min_travel_m=m))
+        for p in find_passes(trace):
+            gap_s = (p["t_receive"] - p["t_release"]) * env.dt
+            print(f"match seed {seed} ({trace['outcome']}): robot {p['from']} -> {p['to']}, "
+                  f"{p['travel_m']:.1f} m in {gap_s:.1f} s, released at {p['t_release'] * env.dt:.1f} s", flush=True)
+    hist = np.bincount(touchers, minlength=A + 1)
+    print(f"\n{args.checkpoint} against {args.opponent}, {args.matches} matches (seeds {EVENT_SEED}+k):")
+    print("passes, by the ball's travel between the two touches: "
+          + ", ".join(f">= {m} m: {passes[m]}" for m in THRESHOLDS_M))
+    print("matches in which 0 / 1 / 2 / 3 of the team's robots touch the ball: "
+          + " / ".join(str(int(h)) for h in hist[:4]) + f" (mean {np.mean(touchers):.2f})")
+
+
+if __name__ == "__main__":
+    main()
