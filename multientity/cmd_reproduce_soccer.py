@@ -44,7 +44,7 @@ from rl import evaluate, load_policy
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 HELP = "the soccer report: aware vs neighbour-unaware 3 v 3 matches, each against the bot and still robots"
 PAPER_AWARE_WIN = 0.864
-EVENT_MATCHES = 150  # the shipped pair's first pass is in match 46 (one robot dribbles in 142 of 150 matches)
+EVENT_MATCHES = 150  # the shipped pair's first pass is in match 46 (reports/soccer/probes/pass_scan.md)
 DEFAULTS = {"aware": ROOT / "checkpoints" / "soccer_gee.npz", "unaware": ROOT / "checkpoints" / "soccer_unaware.npz"}
 
 
