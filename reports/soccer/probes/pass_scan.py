@@ -1,13 +1,15 @@
 """How often a soccer team passes: the report's pass detector over many single 3-v-3 matches.
 
     OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/pass_scan.py CKPT OPPONENT [--matches 150]
+        [--gif-seed S --gif OUT.gif]
 
 OPPONENT is ``still``, ``bot`` or an unaware checkpoint (played with both categories empty, as in
 ``multientity reproduce soccer``). Matches are seeded 10000 + k, as that command's event search
 seeds them, and played by its own ``record_match`` (Beta mean on both sides). Prints every match
 with a pass (``find_passes`` with its default 1.5 m of ball travel), the number of passes for
 three travel thresholds, and how many robots of the team touch the ball in a match: 1 means one
-robot did all the team's play.
+robot did all the team's play. ``--gif-seed S --gif OUT.gif``: instead, draw the first pass of
+match seed S as the report draws its pass (1 s before the release to 2 s after the reception).
 """
 
 import argparse
@@ -20,7 +22,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
 from multientity.cmd_reproduce_soccer import EVENT_SEED  # noqa: E402
-from multientity.soccer_events import find_passes, record_match, touch_runs  # noqa: E402
+from multientity.soccer_events import find_passes, record_match, render_window, touch_runs  # noqa: E402
 from rl import load_policy  # noqa: E402
 
 THRESHOLDS_M = (0.5, 1.0, 1.5)
@@ -31,7 +33,11 @@ def main():
     ap.add_argument("checkpoint")
     ap.add_argument("opponent", help="still, bot, or an unaware soccer checkpoint")
     ap.add_argument("--matches", type=int, default=150)
+    ap.add_argument("--gif-seed", type=int, default=None, help="draw the first pass of this match seed")
+    ap.add_argument("--gif", default=None, help="where --gif-seed's GIF goes")
     args = ap.parse_args()
+    if (args.gif_seed is None) != (args.gif is None):
+        raise SystemExit("--gif-seed and --gif go together")
     if args.matches < 1:
         raise SystemExit(f"--matches must be >= 1, got {args.matches}")
     team = load_policy(args.checkpoint)
@@ -43,6 +49,17 @@ def main():
     else:
         kw.update(opponent=load_policy(args.opponent), opponent_observe_teammates=False,
                   opponent_observe_opponents=False)
+    if args.gif_seed is not None:
+        env, trace = record_match(team, args.gif_seed, kw)
+        hits = find_passes(trace)
+        if not hits:
+            raise SystemExit(f"no pass in match seed {args.gif_seed}")
+        h = hits[0]
+        render_window(env, pathlib.Path(args.gif), h["t_receive"], after_s=2.0,
+                      before_s=(h["t_receive"] - h["t_release"]) * env.dt + 1.0,
+                      title=f"pass: {pathlib.Path(args.checkpoint).name} (blue), seed {args.gif_seed}")
+        print(f"wrote {args.gif}: {h}")
+        return
     passes = dict.fromkeys(THRESHOLDS_M, 0)
     touchers = []
     for k in range(args.matches):
