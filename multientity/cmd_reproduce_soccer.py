@@ -38,7 +38,8 @@ import sim
 from gee.checkpoint import write_json_atomic, write_text_atomic
 from multientity.cli import checkout_relative, report_folder
 from multientity.evaluation import wilson_interval
-from multientity.soccer_events import find_collisions, find_passes, find_rebounds, record_match, render_window
+from multientity.soccer_events import (event_window, find_collisions, find_passes, find_rebounds, record_match,
+                                      render_window)
 from rl import evaluate, load_policy
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -168,9 +169,7 @@ def find_events(aware, unaware, n_matches, folder):
             hits = detect(trace)
             if hits:
                 hit = hits[0]
-                t = hit.get("t_receive", hit.get("t_touch", hit.get("t")))
-                # a pass's GIF runs from 1 s before the release to 2 s after the reception
-                before, after = ((t - hit["t_release"]) * env.dt + 1.0, 2.0) if name == "pass" else (3.0, 3.0)
+                t, before, after = event_window(name, hit, env.dt)
                 path = render_window(env, folder / f"{name}.gif", t, before_s=before, after_s=after,
                                      title=f"{name}: {side} team (blue), seed {seed}")
                 row.update(found=True, seed=seed, time_s=round(t * env.dt, 1), detail=_jsonable(hit),

@@ -14,6 +14,8 @@ checked on a constructed match (``tests/test_soccer_events.py``):
   below ``max_cos``).
 - :func:`find_collisions`: two robots of the learning team in contact with each other.
 
+:func:`event_window` gives the span of each event's GIF, drawn by :func:`render_window`.
+
 Times are decision indices (``dt`` s apart, 0.1 s in soccer); index t is the state after decision t.
 """
 
@@ -116,3 +118,13 @@ def render_window(env, path, t_centre, before_s=3.0, after_s=3.0, title=None):
     (:meth:`sim.soccer.SoccerEnv.render` with a window; decision t ends at (t + 1) dt s of match time)."""
     t_s = (t_centre + 1) * env.dt
     return env.render(path, window=(t_s - before_s, t_s + after_s), title=title)
+
+
+def event_window(name, hit, dt):
+    """The decision a GIF of event ``name`` centres on and its span: ``(t, before_s, after_s)``. A pass runs
+    from 1 s before the release to 2 s after the reception (centred on the reception); the others 3 s
+    either side of the event's decision. ``hit`` is one detector's dict, ``dt`` s per decision."""
+    if name == "pass":
+        t = hit["t_receive"]
+        return t, (t - hit["t_release"]) * dt + 1.0, 2.0
+    return hit.get("t_touch", hit.get("t")), 3.0, 3.0

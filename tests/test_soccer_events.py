@@ -98,3 +98,12 @@ def test_a_recorded_match_has_consistent_arrays_and_renders_a_window(tmp_path):
     assert Image.open(path).n_frames == 11                  # every decision from 0.5 s before to 0.5 s after
     with pytest.raises(ValueError, match="holds no recorded state"):
         env.render(tmp_path / "late.gif", window=(10.0, 11.0))
+
+
+def test_event_window_spans_a_pass_from_before_its_release_and_the_rest_3_s_either_side():
+    # a pass released at decision 10 and received at 25 (dt 0.1 s): centred on the reception,
+    # 1 s before the release = 2.5 s before the centre, 2 s after it
+    t, before, after = se.event_window("pass", {"t_release": 10, "t_receive": 25}, 0.1)
+    assert t == 25 and before == pytest.approx(2.5) and after == 2.0
+    assert se.event_window("rebound", {"t_touch": 7, "by": 0, "off": 3, "cos": -1.0}, 0.1) == (7, 3.0, 3.0)
+    assert se.event_window("collision", {"robots": (0, 1), "t": 40}, 0.1) == (40, 3.0, 3.0)

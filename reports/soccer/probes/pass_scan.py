@@ -22,7 +22,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
 from multientity.cmd_reproduce_soccer import EVENT_SEED  # noqa: E402
-from multientity.soccer_events import find_passes, record_match, render_window, touch_runs  # noqa: E402
+from multientity.soccer_events import event_window, find_passes, record_match, render_window, touch_runs  # noqa: E402
 from rl import load_policy  # noqa: E402
 
 THRESHOLDS_M = (0.5, 1.0, 1.5)
@@ -55,8 +55,8 @@ def main():
         if not hits:
             raise SystemExit(f"no pass in match seed {args.gif_seed}")
         h = hits[0]
-        render_window(env, pathlib.Path(args.gif), h["t_receive"], after_s=2.0,
-                      before_s=(h["t_receive"] - h["t_release"]) * env.dt + 1.0,
+        t, before, after = event_window("pass", h, env.dt)
+        render_window(env, pathlib.Path(args.gif), t, before_s=before, after_s=after,
                       title=f"pass: {pathlib.Path(args.checkpoint).name} (blue), seed {args.gif_seed}")
         print(f"wrote {args.gif}: {h}")
         return
@@ -67,9 +67,10 @@ def main():
         env, trace = record_match(team, seed, kw)
         A = trace["n_team"]
         touchers.append(len({i for i, _, _ in touch_runs(trace["touch"]) if i < A}))
+        found = {m: find_passes(trace, min_travel_m=m) for m in THRESHOLDS_M}
         for m in THRESHOLDS_M:
-            passes[m] += len(find_passes(trace, min_travel_m=m))
-        for p in find_passes(trace):
+            passes[m] += len(found[m])
+        for p in found[1.5]:          # find_passes's default travel
             gap_s = (p["t_receive"] - p["t_release"]) * env.dt
             print(f"match seed {seed} ({trace['outcome']}): robot {p['from']} -> {p['to']}, "
                   f"{p['travel_m']:.1f} m in {gap_s:.1f} s, released at {p['t_release'] * env.dt:.1f} s", flush=True)

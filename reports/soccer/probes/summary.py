@@ -7,7 +7,8 @@ the highest win rate against the pool (from 50 iterations after the start or
 the last join on, when its window holds enough matches), and every 200 iterations the win rates of the mix's windows
 (against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches)
 with the policy's entropy (nats).
-Runs against a fixed opponent (``--opponent bot``): their training win rate and entropy every 200 iterations.
+Runs against a fixed opponent (``--opponent bot``): their training win rate and entropy every 200 iterations,
+the win rate at iteration 30, its lowest from iteration 100 on, and its mean over the last 100 iterations.
 A ``*_stopped`` run's label ends with the iteration it was stopped at (its last row).
 With the bot curriculum, the iterations at which it raised the strength; each run's validation against
 the full-strength bot. The previously shipped unaware run (reports/soccer/previous_selfplay/unaware) is printed beside them.
@@ -42,6 +43,14 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "bot_ft_s2 (still robots, then the bot alone)": HERE / "bot_ft_s2",
         "ent0_bot_ft_s0 (bot_ft_s0 with --entropy-coef 0)": HERE / "ent0_bot_ft_s0",
         "ent0_bot_ft_s1 (bot_ft_s1 with --entropy-coef 0)": HERE / "ent0_bot_ft_s1",
+        "bot3v3_s0 (still robots, then the bot alone, every match 3 v 3)": HERE / "bot3v3_s0",
+        "bot3v3_s1 (likewise)": HERE / "bot3v3_s1",
+        "bot3v3_s2 (likewise)": HERE / "bot3v3_s2",
+        "bot3v3x2_s0 (bot3v3_s0, then the same stage again)": HERE / "bot3v3x2_s0",
+        "bot3v3x2_s1 (likewise)": HERE / "bot3v3x2_s1",
+        "bot3v3x2_s2 (likewise)": HERE / "bot3v3x2_s2",
+        "bot3v3_unaware_s0 (the unaware still-only run, then the bot alone, 3 v 3)": HERE / "bot3v3_unaware_s0",
+        "bot3v3_unaware_s1 (likewise)": HERE / "bot3v3_unaware_s1",
         "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
@@ -62,9 +71,15 @@ for name, folder in RUNS.items():
     if folder.name.endswith("_stopped"):     # the iteration it was stopped at: its last row
         name = f"{name[:-1]}, stopped at {int(rows[-1]['iteration']):,})"
     if "snapshot_joined" not in rows[0]:   # a fixed opponent (--opponent bot / still): no pool, no mix
-        print(f"{name}: training win rate (last 100 episodes, 0-3 opponents) and policy entropy (nats) every "
+        print(f"{name}: training win rate (last 100 episodes, sampled actions, the run's team sizes) and policy entropy (nats) every "
               "200 iterations: " + ", ".join(
                   f"{r['iteration']}: {num(r['success_rate']):.0%} {num(r['entropy']):.2f}" for r in rows[199::200]))
+        # the window holds 100 episodes; at about 3 episodes per iteration it first fills near iteration 30
+        late = [(num(r["success_rate"]), r["iteration"]) for r in rows[99:] if not math.isnan(num(r["success_rate"]))]
+        low = min(late) if late else (math.nan, "-")
+        tail = [num(r["success_rate"]) for r in rows[-100:] if not math.isnan(num(r["success_rate"]))]
+        print(f"  training win rate at iteration 30: {num(rows[29]['success_rate']):.0%}; lowest from iteration 100 "
+              f"on: {low[0]:.0%} (iteration {low[1]}); mean over the last 100 iterations: {sum(tail) / len(tail):.0%}")
         print_validation(folder)
         continue
     first = next((r["iteration"] for r in rows if num(r["success_rate"]) > 0), "never")
