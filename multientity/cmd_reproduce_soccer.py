@@ -79,6 +79,18 @@ def _flags(aware):
     return {"observe_teammates": aware[0], "observe_opponents": aware[1]}
 
 
+def ball_features(*players):
+    """The env's ``ball_features`` for a match of these players (policies; "bot" / "still" have no
+    observation): what the policies were trained with. ValueError if two policies differ, since one
+    env gives both teams one row layout."""
+    seen = {bool(p.spec.get("extra", {}).get("env_options", {}).get("ball_features", False))
+            for p in players if not isinstance(p, str)}
+    if len(seen) > 1:
+        raise ValueError("these soccer policies were trained with and without ball_features; "
+                         "one match needs one observation layout")
+    return seen.pop() if seen else False
+
+
 def play(team, opponent, matches, seed, deterministic=True):
     """Outcomes (list of 'win'/'draw'/'loss', team's side) of ``matches`` 3 v 3 matches.
 
@@ -86,7 +98,8 @@ def play(team, opponent, matches, seed, deterministic=True):
     deterministic: the team acts with the Beta mean (the report's rule), else it samples its actions
     (generator seeded by ``seed``); a policy opponent always acts with the mean."""
     policy, aware = team
-    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware))
+    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware),
+              ball_features=ball_features(policy, opponent if isinstance(opponent, str) else opponent[0]))
     if isinstance(opponent, str):
         kw["opponent"] = opponent
     else:
@@ -159,7 +172,8 @@ def find_events(aware, unaware, n_matches, folder):
     for name, side, detect, text in EVENTS:
         team, opp = teams[side]
         kw = dict(n_robots=3, n_opponents=3, opponent=opp[0], opponent_observe_teammates=opp[1][0],
-                  opponent_observe_opponents=opp[1][1], **_flags(team[1]))
+                  opponent_observe_opponents=opp[1][1], **_flags(team[1]),
+                  ball_features=ball_features(team[0], opp[0]))
         row = {"event": name, "team": side, "shows": text, "searched": n_matches, "found": False}
         for k in range(n_matches):
             seed = EVENT_SEED + k
@@ -221,6 +235,7 @@ def run(args) -> int:
         raise ValueError(f"--event-matches must be >= 0, got {args.event_matches}")
     aware = load_soccer_policy(args.aware, "aware")
     unaware = load_soccer_policy(args.unaware, "unaware")
+    ball_features(aware[0], unaware[0])            # one observation layout for both, before any match
     out = pathlib.Path(report_folder(args, "runs/reproduce_soccer", ROOT / "reports"))
     t0 = time.perf_counter()
     res = {}
@@ -237,7 +252,8 @@ def run(args) -> int:
     gif = None
     if not args.no_gif:
         env = sim.make("soccer", n_robots=3, n_opponents=3, record=True, opponent=unaware[0],
-                       opponent_observe_teammates=False, opponent_observe_opponents=False, **_flags(aware[1]))
+                       opponent_observe_teammates=False, opponent_observe_opponents=False, **_flags(aware[1]),
+                       ball_features=ball_features(aware[0], unaware[0]))
         obs = env.reset(seed=args.seed)
         while not env.done:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]

@@ -93,6 +93,9 @@ def add_arguments(parser):
                              "the ball (the default) or to the point behind it as seen from the attacked goal")
     parser.add_argument("--unaware", action="store_true",
                         help="soccer: the neighbour-unaware ablation (no teammates or opponents observed)")
+    parser.add_argument("--ball-features", action="store_true",
+                        help="soccer, not in the paper: each teammate / opponent row also holds the ball's position "
+                             "relative to that robot (sim/soccer.py)")
     parser.add_argument("--pool-size", type=int, default=SelfPlayConfig.pool_size,
                         help="self-play: snapshots kept in the opponent pool (FIFO)")
     parser.add_argument("--win-threshold", type=float, default=SelfPlayConfig.win_threshold,
@@ -126,6 +129,9 @@ def add_arguments(parser):
     parser.add_argument("--init-policy", default=None, metavar="NPZ",
                         help="start from this policy's parameters (policy.npz or checkpoint.npz of the same "
                              "architecture, e.g. a behaviour-cloned one) instead of a fresh init; a new run only")
+    parser.add_argument("--init-pad-entity-inputs", action="store_true",
+                        help="with --init-policy: its entity rows may be shorter than this run's (e.g. a policy "
+                             "trained without --ball-features); the new inputs start with zero weights")
     parser.add_argument("--terrain", default="curriculum", help="navigation terrain or 'curriculum'")
     parser.add_argument("--shaping-metric", choices=SHAPING_METRICS, default="geodesic",
                         help="navigation progress shaping: straight-line or shortest-path distance to the goals "
@@ -221,6 +227,8 @@ def env_options_from_args(args) -> dict:
                 opts["ball_shaping_point"] = args.ball_shaping_point
         if args.unaware:
             opts.update(observe_teammates=False, observe_opponents=False)
+        if getattr(args, "ball_features", False):
+            opts["ball_features"] = True
     if args.task == "centroid" and getattr(args, "terminate_on_collision", None):
         opts["terminate_on_collision"] = True
     if args.task == "centroid" and getattr(args, "collision_margin", None) is not None:
@@ -337,10 +345,10 @@ RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
                 "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
-                "ball_shaping_point", "pool_size",
+                "ball_shaping_point", "ball_features", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
-                "init_policy") + tuple(
+                "init_policy", "init_pad_entity_inputs") + tuple(
     f.name for f in dataclasses.fields(PPOConfig) if f.name != "num_steps_per_env")
 VALIDATION = ("validate_every", "validate_episodes", "validate_seed")
 RUN_FILES = ("run.json", "progress.csv", "validation.csv", "checkpoint.npz", "policy.npz", "learning_curves.png")
@@ -439,6 +447,10 @@ def run_one_stage(args) -> int:
         raise ValueError("--collision-shape: only for centroid")
     if args.time_limit is not None and args.task != "centroid":
         raise ValueError("--time-limit: only for centroid")
+    if args.ball_features and args.task != "soccer":
+        raise ValueError("--ball-features: only for soccer")
+    if args.init_pad_entity_inputs and not args.init_policy:
+        raise ValueError("--init-pad-entity-inputs: only with --init-policy")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):
         raise ValueError("--ball-shaping-point: only for soccer with --ball-shaping > 0")
     strengths = ((args.mix_bot_strength_min, args.mix_bot_strength_max, args.mix_bot_strength_step,
@@ -499,7 +511,8 @@ def run_one_stage(args) -> int:
     summary = train(venv, out, iterations=args.iterations, config=config, network=network, resume=args.resume,
                     seed=args.seed, checkpoint_every=args.checkpoint_every, extra_spec=extra,
                     max_seconds=60 * args.minutes if args.minutes else None, validate=validate,
-                    validate_every=args.validate_every or 0, init_policy=args.init_policy)
+                    validate_every=args.validate_every or 0, init_policy=args.init_policy,
+                    init_pad_entity_inputs=args.init_pad_entity_inputs)
     if summary["budget_hit"]:
         print(f"wall-time cap of {args.minutes:g} min reached at iteration {summary['iteration']} "
               f"of {args.iterations}")

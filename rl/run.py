@@ -100,26 +100,49 @@ def read_csv(path) -> list[dict]:
         return [{k: float(v) if v != "" else float("nan") for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def init_parameters(ac, path) -> None:
+def init_parameters(ac, path, pad_entity_inputs=False) -> None:
     """Overwrite ``ac``'s parameters (policy and value heads, encoders) with those of the checkpoint at
     ``path``: fine-tuning a policy trained elsewhere (e.g. behaviour-cloned). The architecture must be
     the same apart from its init seed; a policy trained behind observation normalisation is refused
     (a new run starts its own statistics, which the parameters would not fit). ValueError naming the
-    difference."""
+    difference.
+
+    ``pad_entity_inputs``: a GEE network whose entity rows are *longer* than the checkpoint's (new
+    features appended at the end of a row, e.g. soccer's ``ball_features``) starts from it too: the
+    first layer of each such encoder gets zero weights for the new inputs, so the network computes
+    the checkpoint's function exactly, whatever the new inputs hold, until training moves them."""
     if not os.path.isfile(os.fspath(path)):
         raise ValueError(f"init policy {os.fspath(path)!r} is not a file")
     params, spec, _ = load_checkpoint(path)
+    theirs_arch, ours_arch = _arch_in_order(spec), ac.spec()
+    widened = []
+    if pad_entity_inputs:
+        t_dims, o_dims = dict(theirs_arch["entity_dims"]), dict(ours_arch["entity_dims"])
+        if list(t_dims) != list(o_dims) or any(o_dims[k] < t_dims[k] for k in t_dims):
+            raise ValueError(f"init policy {os.fspath(path)!r}: pad_entity_inputs needs the same categories "
+                             f"with rows at least as long, got {t_dims} -> {o_dims}")
+        if ours_arch["encoder"] != "gee":
+            raise ValueError(f"init policy {os.fspath(path)!r}: pad_entity_inputs is for the GEE encoder, "
+                             f"not {ours_arch['encoder']!r}")
+        widened = [k for k in t_dims if o_dims[k] > t_dims[k]]
+        theirs_arch = dict(theirs_arch, entity_dims=o_dims)
+
     def comparable(arch):       # the init seed may differ; the categories' order may not
         return dict(arch, seed=None, entity_dims=list(arch["entity_dims"].items()))
-    theirs, ours = comparable(_arch_in_order(spec)), comparable(ac.spec())
+    theirs, ours = comparable(theirs_arch), comparable(ours_arch)
     if theirs != ours:
         diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
         raise ValueError(f"init policy {os.fspath(path)!r}: its architecture differs from this run's in {diff}")
     if spec["config"].get("normalize_observations"):
         raise ValueError(f"init policy {os.fspath(path)!r} was trained with observation normalisation; "
                          "its statistics are not carried into a new run")
+    padded_layers = {f"encoders.{k}.mlp.0.weight" for k in widened}      # (out, in): zero columns appended
     for k, v in ac.params.items():
-        v[...] = params[k]
+        if k in padded_layers:
+            v[...] = 0
+            v[:, :params[k].shape[1]] = params[k]
+        else:
+            v[...] = params[k]
 
 
 # ----------------------------------------------------------------------------
@@ -170,7 +193,7 @@ class Run:
         _check_batch(config, venv)
         ac = ActorCritic(**net)
         if opts.init_policy is not None:
-            init_parameters(ac, opts.init_policy)
+            init_parameters(ac, opts.init_policy, opts.init_pad_entity_inputs)
         run = cls(venv, out_dir, ac, config, opts, extra_spec)
         os.makedirs(run.out_dir, exist_ok=True)
         run.obs = venv.reset()

@@ -56,6 +56,7 @@ class TrainConfig:
     max_seconds: float | None = None       # wall-time cap of this call (validation excluded)
     validate_every: int = 0                # iterations between validations (with ``validate``)
     init_policy: str | None = None         # a checkpoint whose parameters start a new run (ignored on resume)
+    init_pad_entity_inputs: bool = False   # init_policy may have shorter entity rows: new inputs start at weight 0
 
     def validate(self, with_validation: bool) -> "TrainConfig":
         """Raise ValueError naming the first bad field; returns self."""

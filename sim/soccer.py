@@ -46,6 +46,15 @@ frame: x forward, y left; m, m/s, rad/s; :mod:`sim.soccer_obs` builds it):
   the paper's team flag 0.
 - ``opponents (A, O, 9 + 2H)``: the same features of every opponent, flag 1.
 
+Optional, not in the paper (``ball_features=True``; off by default): every
+teammate and opponent row gets two more numbers after the flag, the ball's
+position relative to that robot (ball minus robot, m, in the *observer's*
+body frame), so rows are ``9 + 2H + 2`` long. In the paper's rows a robot's
+position is relative to the observer only; the shared per-entity encoder
+never sees the ball, so "which teammate is nearest the ball" survives the
+max-pool only as a guess (``docs/soccer.md``, "Cloning the bot"). Both
+teams' observations get the rows (one env, one layout).
+
 ``observe_teammates=False`` / ``observe_opponents=False`` give the paper's
 neighbour-unaware variant: the category stays in the dict, with no entities
 (``(A, 0, 9 + 2H)``, masks ``(A, 0)``). The opponents' own observation
@@ -145,8 +154,10 @@ class SoccerEnv:
     ``"right"``), ``ball_speed`` (min, max) m/s at kick-off,
     ``history_steps`` / ``history_stride``, ``reward_scales`` dict,
     ``ball_shaping`` (per metre, 0: off) with ``reward_gamma`` and ``ball_shaping_point``
-    (``"ball"`` or ``"behind"``; module docstring), ``record``
-    (keep snapshots for :meth:`render`).
+    (``"ball"`` or ``"behind"``; module docstring), ``ball_features``
+    (each teammate / opponent row also holds the ball relative to that robot;
+    not in the paper, module docstring), ``record`` (keep snapshots for
+    :meth:`render`).
     """
 
     task = "soccer"
@@ -156,7 +167,7 @@ class SoccerEnv:
                  observe_teammates=True, observe_opponents=True, opponent_observe_teammates=None,
                  opponent_observe_opponents=None, time_limit_s=45.0, defend_side="random", ball_speed=(0.5, 2.0),
                  history_steps=3, history_stride=5, reward_scales=None, ball_shaping=0.0, reward_gamma=0.99,
-                 record=True, ball_shaping_point="ball"):
+                 record=True, ball_shaping_point="ball", ball_features=False):
         self.robot_range = _count_range("n_robots", n_robots, 1, MAX_TEAM)
         self.opponent_range = _count_range("n_opponents", n_opponents, 0, MAX_TEAM)
         if not (isinstance(bot_strength, (int, float, np.integer, np.floating)) and 0 <= bot_strength <= 1):
@@ -193,6 +204,7 @@ class SoccerEnv:
         self.bot_strength, self.defend_side, self.ball_speed = float(bot_strength), defend_side, (lo, hi)
         self.time_limit_s, self.record = float(time_limit_s), bool(record)
         self.H, self.stride = int(history_steps), int(history_stride)
+        self.ball_features = _flag("ball_features", ball_features)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.dt = 0.02 * self.decimation
         self.max_steps = int(round(self.time_limit_s / self.dt))
@@ -200,7 +212,8 @@ class SoccerEnv:
         self.max_entities = {"teammates": (self.max_agents - 1) * self.observe[0],     # VecEnv(fixed_entity_pad)
                              "opponents": self.max_opponents * self.observe[1]}
         self.local_dim = LOCAL_DIM
-        self.entity_dims = {"teammates": entity_dim(self.H), "opponents": entity_dim(self.H)}
+        D = entity_dim(self.H, self.ball_features)
+        self.entity_dims = {"teammates": D, "opponents": D}
         self.action_dim = 3
         self.action_low, self.action_high = CMD_LOW.copy(), CMD_HIGH.copy()
         self._rng = np.random.default_rng(seed)

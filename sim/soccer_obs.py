@@ -30,9 +30,9 @@ from .padding import padded
 LOCAL_DIM = 15          # vel 2, yaw rate 1, command 3, ball pos 2, ball vel 2, attack goal 2, defend goal 2, time 1
 
 
-def entity_dim(history_steps):
-    """Length of a teammate / opponent entity row: 9 + 2 * history_steps."""
-    return 9 + 2 * int(history_steps)
+def entity_dim(history_steps, ball_features=False):
+    """Length of a teammate / opponent entity row: 9 + 2 * history_steps (+ 2 with ``ball_features``)."""
+    return 9 + 2 * int(history_steps) + 2 * bool(ball_features)
 
 
 def _local(pos, yaw, vel, omega, cmd, live, points, frac):
@@ -73,12 +73,15 @@ def observe_batch(envs, slots, n_teammates, n_opponents, side="team"):
     ``n_opponents``, each at least what any env shows (:meth:`SoccerEnv.entity_counts`).
     Returns ``local (E*slots, 15)``, ``agent_mask (E*slots,)``, ``teammates
     (E*slots, n_teammates, 9 + 2H)`` + ``teammates_mask``, ``opponents
-    (E*slots, n_opponents, 9 + 2H)`` + ``opponents_mask``; body frames, zeros
+    (E*slots, n_opponents, 9 + 2H)`` + ``opponents_mask`` (rows 2 longer with
+    the envs' ``ball_features``: the ball minus that robot); body frames, zeros
     in every padded row and entity. A category the side does not observe
     (``observe_teammates`` / ``observe_opponents`` False) is all masked.
     """
     E, M, Kt, Ko = len(envs), int(slots), int(n_teammates), int(n_opponents)
-    H, stride = envs[0].H, envs[0].stride
+    H, stride, with_ball = envs[0].H, envs[0].stride, envs[0].ball_features
+    if any((env.H, env.stride, env.ball_features) != (H, stride, with_ball) for env in envs):
+        raise ValueError("observe_batch: the envs differ in history_steps / history_stride / ball_features")
     T, N = H * stride + 1, E * M
     views = [env.view(side) for env in envs]
     us = [slice(v["us"][0], v["us"][1]) for v in views]
@@ -110,20 +113,24 @@ def observe_batch(envs, slots, n_teammates, n_opponents, side="team"):
     S = 7 + 2 * H                                                                       # shared state length
     st = _states(pos, yaw, vel, hist, cmd, H, stride).reshape(E, M, S)
     ost = _states(opos, oyaw, ovel, ohist, ocmd, H, stride).reshape(E, K_them, S)
-    D = entity_dim(H)
+    D, F = entity_dim(H, with_ball), entity_dim(H)          # row length; F - 1 = the flag's column
     nb, nb_mask = neighbors_batch(st, live, Kt, H)
     nb_mask &= np.repeat(see_t, M)[:, None]
     tm = np.zeros((N, Kt, D))
-    tm[..., :D - 1] = np.where(nb_mask[..., None], nb, 0.0)                              # team flag 0
+    tm[..., :F - 1] = np.where(nb_mask[..., None], nb, 0.0)                              # team flag 0
     others = np.broadcast_to(ost[:, None], (E, M, K_them, S)).reshape(N, K_them, S)
     op, _ = neighbor_features(st.reshape(N, S), others, H)
     op_mask = (live[:, :, None] & them_live[:, None, :] & see_o[:, None, None]).reshape(N, K_them)
     if op_mask[:, Ko:].any():
         raise ValueError(f"observe_batch: n_opponents={Ko} < the {int(n_them.max())} opponents one env shows")
     om = np.zeros((N, Ko, D))
-    om[..., :D - 1] = op[:, :Ko]
-    om[..., D - 1] = 1.0                                                                # team flag 1
+    om[..., :F - 1] = op[:, :Ko]
+    om[..., F - 1] = 1.0                                                                # team flag 1
     op_mask = op_mask[:, :Ko]
+    if with_ball:                          # ball minus robot, observer's body frame: both are relative to the ego
+        ball_body = local[:, None, 6:8]
+        tm[..., F:] = np.where(nb_mask[..., None], ball_body - tm[..., 0:2], 0.0)
+        om[..., F:] = ball_body - om[..., 0:2]
     om[~op_mask] = 0.0
     return {"local": local, "agent_mask": live.reshape(N), "teammates": tm, "teammates_mask": nb_mask,
             "opponents": om, "opponents_mask": op_mask}

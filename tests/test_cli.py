@@ -264,7 +264,9 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
                      (["centroid", "--collision-shape", "ramp"], "needs collision_margin > 0"),
                      (["centroid", "--time-limit", "0"], "time_limit_s must be"),
                      (["centroid", "--collision-margin", "-1"], "collision_margin must be"),
-                     (["centroid", "--reward-scale", "bogus=1"], "unknown terms")):
+                     (["centroid", "--reward-scale", "bogus=1"], "unknown terms"),
+                     (["navigation", "--ball-features"], "--ball-features: only for soccer"),
+                     (["soccer", "--init-pad-entity-inputs"], "--init-pad-entity-inputs: only with --init-policy")):
         err = _error_line(capsys, ["train"] + bad + ["--iterations", "1", "--out", str(tmp_path / "bad")])
         assert msg in err, bad
     capsys.readouterr()
@@ -376,6 +378,16 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert cli.main(["reproduce", "soccer", "--aware", a, "--unaware", nav, "--out", str(tmp_path / "y")]) == 2
     assert "not a soccer one" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+    # a policy trained with --ball-features plays the scripted opponents in its own layout, and cannot
+    # meet one trained without them (one env, one observation layout)
+    rich = tmp_path / "rich"
+    assert cli.main(["train", "soccer", "--ball-features", "--out", str(rich)] + small) == 0
+    from multientity.cmd_reproduce_soccer import play
+    assert len(play((load_policy(rich / "policy.npz"), (True, True)), "bot", 2, 0)) == 2
+    capsys.readouterr()
+    assert cli.main(["reproduce", "soccer", "--aware", str(rich / "policy.npz"), "--unaware", u,
+                     "--out", str(tmp_path / "w")]) == 2
+    assert "ball_features" in capsys.readouterr().err and not (tmp_path / "w").exists()
 
 
 def test_soccer_play_sampled_actions_are_seeded_and_the_mean_is_the_default(monkeypatch):

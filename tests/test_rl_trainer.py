@@ -335,3 +335,47 @@ def test_init_policy_starts_a_new_run_from_a_policys_parameters(tmp_path):
     straight = train(_env(), tmp_path / "s", 2, CFG, NET, seed=0, verbose=False, plot=False)["ac"]
     for k in straight.params:
         np.testing.assert_array_equal(resumed.params[k], straight.params[k])
+
+
+def test_init_policy_with_padded_entity_inputs_computes_the_checkpoints_function(tmp_path):
+    """pad_entity_inputs: a soccer policy trained without ball_features starts a run with them; its
+    encoders' first layers get zero weights for the two new inputs, every other parameter is copied,
+    so alpha, beta and the value on the wider rows equal the checkpoint's on the paper's rows
+    (float64, exactly). Without the flag, with rows shorter than the checkpoint's, or for the
+    concatenation encoder, a clear ValueError."""
+    import sim
+    from rl.run import Run, init_parameters
+    from rl.trainer import TrainConfig
+    kw = dict(n_robots=3, n_opponents=2, opponent="bot", record=False)
+    net = dict(NET, dtype=np.float64)
+    src = train(sim.make_vec("soccer", n_envs=2, seed=0, **kw), tmp_path / "src", 1, CFG, net, seed=2,
+                verbose=False, plot=False)["policy"]
+    wide = sim.make_vec("soccer", n_envs=2, seed=0, ball_features=True, **kw)
+    run = Run.start(wide, tmp_path / "ft", CFG, net,
+                    TrainConfig(iterations=1, seed=0, init_policy=src, init_pad_entity_inputs=True), None)
+    old = load_policy(src).ac
+    for k, v in run.ac.params.items():
+        if k.endswith("mlp.0.weight") and k.startswith("encoders."):
+            D = old.params[k].shape[1]
+            assert v.shape[1] == D + 2 and not v[:, D:].any()
+            np.testing.assert_array_equal(v[:, :D], old.params[k])
+        else:
+            np.testing.assert_array_equal(v, old.params[k])
+    plain, rich = (sim.make("soccer", seed=3, **kw), sim.make("soccer", seed=3, ball_features=True, **kw))
+    o_plain, o_rich = plain.reset(seed=3), rich.reset(seed=3)
+    for _ in range(4):
+        a = np.tile([0.8, 0.1, 0.3], (3, 1))
+        o_plain, o_rich = plain.step(a)[0], rich.step(a)[0]
+    assert o_rich["teammates"][..., -2:].any()                              # the new inputs are not zero
+    want, got = old.forward(o_plain), run.ac.forward(o_rich)
+    for key in ("alpha", "beta", "value"):
+        np.testing.assert_array_equal(got[key], want[key])
+    with pytest.raises(ValueError, match="entity_dims"):
+        init_parameters(run.ac, src)                                         # no padding asked for
+    narrow = gee.ActorCritic(local_dim=15, entity_dims={"teammates": 14, "opponents": 15}, action_dim=3, **net)
+    with pytest.raises(ValueError, match="at least as long"):
+        init_parameters(narrow, src, pad_entity_inputs=True)
+    concat = gee.ActorCritic(local_dim=15, entity_dims={"teammates": 17, "opponents": 17}, action_dim=3,
+                             encoder="concat", max_entities=4, **net)
+    with pytest.raises(ValueError, match="GEE encoder"):
+        init_parameters(concat, src, pad_entity_inputs=True)

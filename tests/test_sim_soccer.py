@@ -367,6 +367,47 @@ def test_unaware_variant_keeps_the_categories_empty():
     assert obs["teammates"].shape[1] == 2 and obs["opponents"].shape[1] == 3
 
 
+def test_ball_features_append_the_ball_relative_to_each_robot_in_the_observers_frame():
+    """ball_features=True: every teammate / opponent row is the paper's row plus the ball minus that
+    robot (observer's body frame); masked and padded rows stay zero; the opponents' own view and the
+    batched path get the same rows; envs that differ in it cannot share a batch."""
+    kw = dict(n_robots=3, n_opponents=2, opponent=lambda o: np.zeros((2, 3)))
+    plain, rich = soccer(**kw), soccer(ball_features=True, **kw)
+    D = 9 + 2 * plain.H
+    assert rich.entity_dims == {"teammates": D + 2, "opponents": D + 2}
+    o_plain, o_rich = plain.reset(seed=4), rich.reset(seed=4)
+    cmd = np.array([[1.0, 0.3, 0.5], [0.5, -0.5, -1.0], [-1.0, 0.2, 0.0]])
+    for _ in range(5):
+        o_plain, o_rich = plain.step(cmd)[0], rich.step(cmd)[0]
+    for view in ((o_plain, o_rich), (plain.opponent_observation(), rich.opponent_observation())):
+        for c in ("teammates", "opponents"):
+            np.testing.assert_array_equal(view[1][c][..., :D], view[0][c])          # the paper's row unchanged
+            np.testing.assert_array_equal(view[1][c + "_mask"], view[0][c + "_mask"])
+    ws = rich.world_state()
+    for a in range(3):
+        others = [j for j in range(3) if j != a]
+        want_t = [world_to_body(ws["ball"][:2] - ws["team"][j, :2], ws["team"][a, 2]) for j in others]
+        want_o = [world_to_body(ws["ball"][:2] - ws["opponents"][j, :2], ws["team"][a, 2]) for j in range(2)]
+        np.testing.assert_allclose(o_rich["teammates"][a, :, D:], want_t, atol=1e-9)
+        np.testing.assert_allclose(o_rich["opponents"][a, :, D:], want_o, atol=1e-9)
+    unaware = soccer(ball_features=True, observe_teammates=False, **kw).reset()
+    assert unaware["teammates"].shape == (3, 0, D + 2) and unaware["opponents"].shape == (3, 2, D + 2)
+    kw_vec = dict(n_robots=(1, 3), n_opponents=(0, 2), ball_features=True, time_limit_s=1.2, opponent="bot",
+                  record=False)
+    venv = sim.make_vec("soccer", n_envs=3, seed=7, **kw_vec)
+    singles = [SoccerEnv(seed=np.random.SeedSequence([7, e]), **kw_vec) for e in range(3)]
+    ended, obs = assert_batched_equals_single(venv, singles, ("teammates", "opponents"), 30,
+                                              np.random.default_rng(0))
+    assert ended >= 3 and obs["teammates"].shape[2] == D + 2
+    for c in ("teammates", "opponents"):                    # padded entities are zero in the new columns too
+        assert not obs[c][~obs[c + "_mask"]].any()
+    from sim.soccer_obs import observe_batch
+    with pytest.raises(ValueError, match="ball_features"):
+        observe_batch([plain, rich], 3, 2, 2)
+    with pytest.raises(ValueError, match="ball_features"):
+        soccer(ball_features=1)
+
+
 # ---- opponents ----------------------------------------------------------------------------------
 def test_opponents_move_by_still_bot_policy_or_callable_and_never_take_agent_slots():
     class Policy:
