@@ -66,14 +66,18 @@ def touch_runs(touch):
     return sorted(runs, key=lambda r: (r[1], r[0]))
 
 
-def find_passes(trace, min_travel_m=1.5):
+def find_passes(trace, min_travel_m=1.5, max_gap_s=None):
     """Passes between robots of the learning team: list of dicts ``from``, ``to`` (robot indices),
     ``t_release`` (last decision the passer touched), ``t_receive`` (first decision the receiver touched),
-    ``travel_m`` (ball displacement between them)."""
+    ``travel_m`` (ball displacement between them). ``max_gap_s`` (None: no limit): the receiver must
+    touch the ball within that many seconds of the release, so a loose ball collected much later
+    does not count."""
     runs, A = touch_runs(trace["touch"]), trace["n_team"]
     out = []
     for (i, _, t_end), (j, t_start, _) in zip(runs, runs[1:]):
         if i < A and j < A and i != j and t_start > t_end:
+            if max_gap_s is not None and (t_start - t_end) * trace["dt"] > max_gap_s:
+                continue
             travel = float(np.linalg.norm(trace["ball_pos"][t_start] - trace["ball_pos"][t_end]))
             if travel >= min_travel_m:
                 out.append({"from": i, "to": j, "t_release": t_end, "t_receive": t_start, "travel_m": travel})

@@ -37,6 +37,8 @@ def test_a_pass_is_found_and_a_dribble_or_a_short_tap_is_not():
     assert (p["from"], p["to"], p["t_release"], p["t_receive"]) == (0, 1, 3, 12)
     assert p["travel_m"] == pytest.approx(3.0)
     assert se.find_passes(tr, min_travel_m=3.5) == []      # too short for that threshold
+    assert len(se.find_passes(tr, max_gap_s=0.9)) == 1      # received 0.9 s after the release: in time
+    assert se.find_passes(tr, max_gap_s=0.8) == []          # a limit below the 0.9 s it took
 
     dribble = trace()
     dribble["touch"][2:4, 0] = dribble["touch"][12:14, 0] = True     # the same robot twice: no pass

@@ -1,13 +1,14 @@
 """Behaviour cloning of the scripted bot into a soccer policy (DAgger), a start for PPO.
 
-    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/bc_bot.py --out DIR [--unaware] [--rounds 4]
+    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/bc_bot.py --out DIR [--unaware] [--ball-features] [--rounds 4]
 
 Why: the bot (``sim/soccer_bot.py``: get behind the ball, push it at the goal, a keeper, holders)
 beats still robots in every match, but PPO from scratch finds that skill slowly (the shipped aware
 policy: 51.8 % against still robots). A policy that starts as a copy of the bot can spend its PPO
 iterations on beating it. The student is a network of the soccer runs' architecture (the one
 ``multientity train soccer`` builds, float32; ``--unaware`` for the neighbour-unaware variant, whose
-teammate and opponent categories stay empty, so it cannot see what the bot sees), trained by
+teammate and opponent categories stay empty, so it cannot see what the bot sees; ``--ball-features``
+for rows that also hold the ball relative to each robot, ``sim/soccer.py``), trained by
 supervised learning to output the bot's command as its Beta mean (squared error in the unit box; the
 labels clipped to [0.02, 0.98] so that a bound is not asked of a mean that only reaches it at
 infinite parameters). DAgger (Ross, Gordon & Bagnell 2011): round 0's matches are played by the bot;
@@ -52,13 +53,13 @@ from sim.soccer_bot import SoccerBot  # noqa: E402
 CATEGORIES = ("teammates", "opponents")
 
 
-def template(unaware, seed):
+def template(unaware, seed, ball_features=False):
     """A policy of the soccer runs' architecture, from a one-iteration ``multientity train soccer`` run
     (so that its spec, categories and observation layout are the trainer's own)."""
     with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()):
         argv = ["train", "soccer", "--iterations", "1", "--envs", "2", "--steps-per-env", "8",
                 "--num-mini-batches", "1", "--num-learning-epochs", "1", "--seed", str(seed), "--out", tmp]
-        if cli.main(argv + (["--unaware"] if unaware else [])) != 0:
+        if cli.main(argv + (["--unaware"] if unaware else []) + (["--ball-features"] if ball_features else [])) != 0:
             raise RuntimeError("the template run failed")
         return load_policy(pathlib.Path(tmp) / "policy.npz")
 
@@ -69,11 +70,11 @@ def beta_mean(ac, obs):
     return a, b, beta.mean(a, b)
 
 
-def gather(student, driver_is_bot, matches, seed, unaware):
+def gather(student, driver_is_bot, matches, seed, unaware, ball_features=False):
     """Rows (obs, label) of ``matches`` single matches: every learning-team robot's observation and the
     bot's command for it in the unit box (A, 3)."""
     env = sim.make("soccer", n_robots=(1, 3), n_opponents=(0, 3), seed=seed, record=False,
-                   observe_teammates=not unaware, observe_opponents=not unaware)
+                   observe_teammates=not unaware, observe_opponents=not unaware, ball_features=ball_features)
     rng = np.random.default_rng(seed)
     low, high = student.action_low, student.action_high
     rows = []
@@ -139,6 +140,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True)
     ap.add_argument("--unaware", action="store_true", help="the neighbour-unaware variant")
+    ap.add_argument("--ball-features", action="store_true",
+                    help="rows that also hold the ball relative to each robot (not in the paper)")
     ap.add_argument("--rounds", type=int, default=4, help="DAgger rounds after the bot's round 0")
     ap.add_argument("--matches", type=int, default=48, help="matches gathered per round")
     ap.add_argument("--epochs", type=int, default=10, help="passes over the aggregated data per round")
@@ -149,13 +152,13 @@ def main():
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    student = template(args.unaware, args.seed)
+    student = template(args.unaware, args.seed, args.ball_features)
     flags = (not args.unaware, not args.unaware)
     opt = Adam(student.ac.params, lr=args.lr)
     rng = np.random.default_rng(args.seed)
     rows, table, t0 = [], [], time.perf_counter()
     for r in range(args.rounds + 1):
-        new = gather(student, r == 0, args.matches, 30000 + 1000 * r, args.unaware)
+        new = gather(student, r == 0, args.matches, 30000 + 1000 * r, args.unaware, args.ball_features)
         held = new[::10]                                  # this round's held-out tenth
         rows += [x for i, x in enumerate(new) if i % 10]
         data, y = stack(rows)
@@ -185,7 +188,7 @@ def main():
                   "versions"):
             spec.pop(k, None)
         save_checkpoint(out / "bc_bot.npz", student.ac.params, spec)
-    name = "unaware" if args.unaware else "aware"
+    name = ("unaware" if args.unaware else "aware") + (" (with ball features)" if args.ball_features else "")
     lines = [f"Behaviour cloning of the scripted bot into the {name} soccer network (`bc_bot.py`, DAgger; "
              "written by the script). 3 v 3 evaluation, Beta mean, "
              f"{args.eval_matches} matches per opponent (seeds 7000 + k).", "",
