@@ -51,6 +51,9 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "bot3v3x2_s2 (likewise)": HERE / "bot3v3x2_s2",
         "bot3v3_unaware_s0 (the unaware still-only run, then the bot alone, 3 v 3)": HERE / "bot3v3_unaware_s0",
         "bot3v3_unaware_s1 (likewise)": HERE / "bot3v3_unaware_s1",
+        "bf3v3_s0 (bot3v3_s0 with --ball-features)": HERE / "bf3v3_s0",
+        "bf3v3_s1 (likewise)": HERE / "bf3v3_s1",
+        "bf3v3_s2 (likewise)": HERE / "bf3v3_s2",
         "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
