@@ -132,10 +132,13 @@ def _centroid_policy(ckpt):
     return policy, {k: v for k, v in extra.get("env_options", {}).items() if k not in training_only}
 
 
-def _trained_max(policy) -> int:
-    """The largest robot count a loaded centroid policy trained with (its run's ``n_robots``)."""
-    n = policy.spec.get("extra", {}).get("env_options", {}).get("n_robots", (1, 6))
-    return int(n[1]) if isinstance(n, (list, tuple)) else int(n)
+def _trained_max(policy) -> int | None:
+    """The largest robot count a loaded centroid policy trained with (its run's ``n_robots``), or None
+    when its file does not say (then no row is marked unseen: nothing is claimed that is not known)."""
+    n = policy.spec.get("extra", {}).get("env_options", {}).get("n_robots")
+    if n is None:
+        return None
+    return int(max(n)) if isinstance(n, (list, tuple)) else int(n)
 
 
 def _run_trials(args, episode, media, t_start):
@@ -224,7 +227,7 @@ def _plot_scaling(scaling, media):
 
 
 def _report(args, rows, scaling, t_start, spread, trained_max):
-    """The lines of reports/centroid.md; RL rows above ``trained_max`` robots are marked unseen."""
+    """The lines of reports/centroid.md; RL rows above ``trained_max`` robots (None: unknown) are marked unseen."""
     L = ["# Centroid control: RL vs MPC", "",
          f"Written by `multientity compare-mpc` from `{checkout_relative(args.checkpoint)}`"
          + (" with `--spread " + " ".join(checkout_relative(p) for p in args.spread) + "`" if args.spread else "")
@@ -282,7 +285,8 @@ def _spread_rows(args, rows, spread):
 def _table_rows(name, R, r, trained_max):
     """The table row of controller ``name`` at R robots, and the paper's row below it if it has one;
     an RL row with more robots than the policy trained with (``trained_max``) is marked unseen."""
-    out = [f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if name == 'rl' and R > trained_max else ''}"
+    unseen = name == "rl" and trained_max is not None and R > trained_max
+    out = [f"| {'RL (GEE)' if name == 'rl' else 'MPC'} | {R}{' (unseen)' if unseen else ''}"
            f" | {sum(r['success'])}/{len(r['success'])} | "
            + " | ".join(_fmt(r[m], f) for m, _, f in METRICS)
            + f" | {min(r['min_distance_m']):.3f} |"]

@@ -512,3 +512,17 @@ def test_reproduce_navigation_says_when_the_shipped_run_started_from_another_pol
     assert "concat run started" not in text
     (run / "run.json").write_text(json.dumps({"settings": {"init_policy": None}}))
     assert "started from the parameters" not in "\n".join(cmd_reproduce._training_section(args))
+
+
+def test_compare_mpc_marks_unseen_robot_counts_only_when_the_policy_says_what_it_trained_with():
+    from types import SimpleNamespace
+
+    from multientity.cmd_compare_mpc import _table_rows, _trained_max
+    def policy(opts):
+        return SimpleNamespace(spec={"extra": {"env_options": opts}})
+    assert _trained_max(policy({"n_robots": [1, 6]})) == 6 and _trained_max(policy({"n_robots": 4})) == 4
+    assert _trained_max(policy({})) is None and _trained_max(SimpleNamespace(spec={})) is None
+    r = {k: [0.0] for k in ("success", "tracking_error_m", "settling_time_s", "centroid_travel_m", "compute_ms",
+                            "min_distance_m")}
+    assert _table_rows("rl", 10, r, 6)[0].startswith("| RL (GEE) | 10 (unseen) |")
+    assert _table_rows("rl", 10, r, None)[0].startswith("| RL (GEE) | 10 |")
