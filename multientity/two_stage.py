@@ -97,6 +97,7 @@ def _stage_state(folder: pathlib.Path, iterations: int) -> str:
 def _settle(args, out: pathlib.Path) -> None:
     """On --resume: every option of the command from OUT/run.json (a stage not yet started is built
     from them), as for one stage; the stages' lengths and stage 2's settings too."""
+    # imported here, not at the top: cmd_train imports this module, so a top-level import would be circular
     from multientity.cmd_train import RUN_DEFINING, VALIDATION, take_stored_settings
     take_stored_settings(args, json.loads((out / "run.json").read_text())["settings"],
                          ("iterations", "stage2_iterations", *STAGE2_OPTIONS, *RUN_DEFINING),
@@ -158,7 +159,7 @@ def run(args, run_one) -> int:
             raise ValueError(f"--resume: {out} holds no two-stage run to continue (run.json with stages)")
         _settle(args, out)
     else:       # refuses a folder with files unless --overwrite, then removes a run's files (these too)
-        from multientity.cmd_train import prepare_folder
+        from multientity.cmd_train import prepare_folder        # not at the top: see _settle
         prepare_folder(args, out)
         if args.overwrite:
             for folder in ("stage1", "stage2"):
