@@ -354,3 +354,12 @@ for r in t15r8 ramp; do for s in 0 1 2; do
   multientity compare-mpc --checkpoint runs/s17/centroid_${r}_s$s/policy.npz --scaling --no-gif --out runs/s17/cmp_centroid_${r}_s$s; done; done
 # (each run's logs, policy.npz and compare_mpc.md (= cmp_centroid_<r>_sN/centroid.md) copied to $R13D/centroid_<r>_sN/)
 python $R13D/centroid_recipes.py > $R13D/centroid_recipes.md
+
+# ---- round 14 (session 19): the centroid: a wider ramp (from 2.2 m, margin 0.6) ----
+R14D=reports/navigation/learner/round14
+C14W="$C12T --collision-margin 0.6 --collision-shape ramp"
+for s in 0 1 2; do $C14W --seed $s --out runs/s19/centroid_ramp06_s$s & done; wait
+for s in 0 1 2; do
+  multientity compare-mpc --checkpoint runs/s19/centroid_ramp06_s$s/policy.npz --scaling --no-gif --out runs/s19/cmp_centroid_ramp06_s$s; done
+# (each run's logs, policy.npz and compare_mpc.md (= cmp_centroid_ramp06_sN/centroid.md) copied to $R14D/centroid_ramp06_sN/)
+python $R14D/centroid_recipes.py > $R14D/centroid_recipes.md
