@@ -362,4 +362,9 @@ for s in 0 1 2; do $C14W --seed $s --out runs/s19/centroid_ramp06_s$s & done; wa
 for s in 0 1 2; do
   multientity compare-mpc --checkpoint runs/s19/centroid_ramp06_s$s/policy.npz --scaling --no-gif --out runs/s19/cmp_centroid_ramp06_s$s; done
 # (each run's logs, policy.npz and compare_mpc.md (= cmp_centroid_ramp06_sN/centroid.md) copied to $R14D/centroid_ramp06_sN/)
+# seeds 3 and 4 of round 13 (e), the shipped recipe, side by side on the 2 cores
+for s in 3 4; do $C13R --seed $s --out runs/s19/centroid_ramp_s$s & done; wait
+for s in 3 4; do
+  multientity compare-mpc --checkpoint runs/s19/centroid_ramp_s$s/policy.npz --scaling --no-gif --out runs/s19/cmp_centroid_ramp_s$s; done
+# (copied to $R14D/centroid_ramp_sN/ likewise)
 python $R14D/centroid_recipes.py > $R14D/centroid_recipes.md
