@@ -49,6 +49,17 @@ EVENT_MATCHES = 150  # the shipped pair's first pass is in match 46 (reports/soc
 DEFAULTS = {"aware": ROOT / "checkpoints" / "soccer_gee.npz", "unaware": ROOT / "checkpoints" / "soccer_unaware.npz"}
 
 
+def policy_labels(aware_path, unaware_path):
+    """The two policies' names for the report: each file's name, or, where the two names are the same
+    (``run_a/policy.npz``, ``run_b/policy.npz``), as many trailing folders as tell them apart."""
+    a, u = pathlib.Path(aware_path).parts, pathlib.Path(unaware_path).parts
+    for k in range(1, max(len(a), len(u)) + 1):
+        la, lu = "/".join(a[-k:]), "/".join(u[-k:])
+        if la != lu:
+            return la, lu
+    return la, lu
+
+
 def add_arguments(parser):
     parser.add_argument("--aware", default=str(DEFAULTS["aware"]), help="aware policy (default %(default)s)")
     parser.add_argument("--unaware", default=str(DEFAULTS["unaware"]), help="unaware policy (default %(default)s)")
@@ -276,7 +287,7 @@ def run(args) -> int:
         + (f" --seed {args.seed}" if args.seed != 0 else "")
         + (f" --event-matches {args.event_matches}" if args.event_matches != EVENT_MATCHES and not args.no_gif else "")
         + (" --no-gif" if args.no_gif else "") + "` from "
-        f"`{pathlib.Path(args.aware).name}` (aware) and `{pathlib.Path(args.unaware).name}` (unaware); "
+        "`{}` (aware) and `{}` (unaware); ".format(*policy_labels(args.aware, args.unaware)) +
         "3 robots against 3, Beta-mean actions on both sides, match k of every pairing from the same seed.",
         "",
         "## Aware against unaware",

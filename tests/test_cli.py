@@ -353,6 +353,8 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert "86.4%" in (out / "soccer.md").read_text()
     # the header names every option that changes the report, so the line reruns it
     assert "`multientity reproduce soccer --matches 1 --no-gif`" in (out / "soccer.md").read_text()
+    # both files are policy.npz: the header names their folders too
+    assert "`aware/policy.npz` (aware) and `unaware/policy.npz` (unaware)" in (out / "soccer.md").read_text()
     assert both["decided"] == both["win"] + both["loss"]
     # the event search: one match per event, each row says whether and where it found one
     out2 = tmp_path / "rep2"
@@ -388,6 +390,14 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert cli.main(["reproduce", "soccer", "--aware", str(rich / "policy.npz"), "--unaware", u,
                      "--out", str(tmp_path / "w")]) == 2
     assert "ball_features" in capsys.readouterr().err and not (tmp_path / "w").exists()
+
+
+def test_soccer_report_names_policies_by_as_many_folders_as_tell_them_apart():
+    from multientity.cmd_reproduce_soccer import policy_labels
+    assert policy_labels("checkpoints/soccer_gee.npz", "/x/soccer_unaware.npz") == ("soccer_gee.npz",
+                                                                                     "soccer_unaware.npz")
+    assert policy_labels("/r/a/s0/policy.npz", "/r/b/s0/policy.npz") == ("a/s0/policy.npz", "b/s0/policy.npz")
+    assert policy_labels("run/policy.npz", "/abs/run/policy.npz") == ("run/policy.npz", "abs/run/policy.npz")
 
 
 def test_soccer_play_sampled_actions_are_seeded_and_the_mean_is_the_default(monkeypatch):
