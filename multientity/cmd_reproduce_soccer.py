@@ -102,15 +102,28 @@ def ball_features(*players):
     return seen.pop() if seen else False
 
 
-def play(team, opponent, matches, seed, deterministic=True):
+def field_edge(*players):
+    """The env's ``field_edge`` for a match of these players (policies; "bot" / "still" play on any field):
+    the field they were trained on. ValueError if two policies were trained on different fields."""
+    seen = {p.spec.get("extra", {}).get("env_options", {}).get("field_edge", "wall")
+            for p in players if not isinstance(p, str)}
+    if len(seen) > 1:
+        raise ValueError(f"these soccer policies were trained on different fields ({sorted(seen)}); "
+                         "one match has one field")
+    return seen.pop() if seen else "wall"
+
+
+def play(team, opponent, matches, seed, deterministic=True, edge=None):
     """Outcomes (list of 'win'/'draw'/'loss', team's side) of ``matches`` 3 v 3 matches.
 
     team: (policy, aware flags); opponent: (policy, aware flags), or "bot" / "still".
     deterministic: the team acts with the Beta mean (the report's rule), else it samples its actions
-    (generator seeded by ``seed``); a policy opponent always acts with the mean."""
+    (generator seeded by ``seed``); a policy opponent always acts with the mean. edge: the field's
+    ``field_edge`` (None: the one the policies were trained on)."""
     policy, aware = team
-    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware),
-              ball_features=ball_features(policy, opponent if isinstance(opponent, str) else opponent[0]))
+    other = opponent if isinstance(opponent, str) else opponent[0]
+    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware), ball_features=ball_features(policy, other),
+              field_edge=field_edge(policy, other) if edge is None else edge)
     if isinstance(opponent, str):
         kw["opponent"] = opponent
     else:
@@ -184,7 +197,7 @@ def find_events(aware, unaware, n_matches, folder):
         team, opp = teams[side]
         kw = dict(n_robots=3, n_opponents=3, opponent=opp[0], opponent_observe_teammates=opp[1][0],
                   opponent_observe_opponents=opp[1][1], **_flags(team[1]),
-                  ball_features=ball_features(team[0], opp[0]))
+                  ball_features=ball_features(team[0], opp[0]), field_edge=field_edge(team[0], opp[0]))
         row = {"event": name, "team": side, "shows": text, "searched": n_matches, "found": False}
         for k in range(n_matches):
             seed = EVENT_SEED + k
@@ -247,6 +260,7 @@ def run(args) -> int:
     aware = load_soccer_policy(args.aware, "aware")
     unaware = load_soccer_policy(args.unaware, "unaware")
     ball_features(aware[0], unaware[0])            # one observation layout for both, before any match
+    field_edge(aware[0], unaware[0])               # and one field
     out = pathlib.Path(report_folder(args, "runs/reproduce_soccer", ROOT / "reports"))
     t0 = time.perf_counter()
     res = {}
@@ -264,7 +278,7 @@ def run(args) -> int:
     if not args.no_gif:
         env = sim.make("soccer", n_robots=3, n_opponents=3, record=True, opponent=unaware[0],
                        opponent_observe_teammates=False, opponent_observe_opponents=False, **_flags(aware[1]),
-                       ball_features=ball_features(aware[0], unaware[0]))
+                       ball_features=ball_features(aware[0], unaware[0]), field_edge=field_edge(aware[0], unaware[0]))
         obs = env.reset(seed=args.seed)
         while not env.done:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]

@@ -51,7 +51,7 @@ from rl.policy import load_checkpoint
 from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
 from sim.centroid import COLLISION_CREDITS, COLLISION_SHAPES
 from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
-from sim.soccer import SHAPING_POINTS
+from sim.soccer import FIELD_EDGES, SHAPING_POINTS
 
 from multientity import two_stage
 
@@ -96,6 +96,9 @@ def add_arguments(parser):
     parser.add_argument("--ball-features", action="store_true",
                         help="soccer, not in the paper: each teammate / opponent row also holds the ball's position "
                              "relative to that robot (sim/soccer.py)")
+    parser.add_argument("--field-edge", choices=FIELD_EDGES, default=None,
+                        help="soccer: what keeps the ball in: walls (the default) or, beyond the walls that stop "
+                             "the robots, a 2 m slope that rolls it back (the paper's slopes; sim/soccer.py)")
     parser.add_argument("--pool-size", type=int, default=SelfPlayConfig.pool_size,
                         help="self-play: snapshots kept in the opponent pool (FIFO)")
     parser.add_argument("--win-threshold", type=float, default=SelfPlayConfig.win_threshold,
@@ -229,6 +232,8 @@ def env_options_from_args(args) -> dict:
             opts.update(observe_teammates=False, observe_opponents=False)
         if getattr(args, "ball_features", False):
             opts["ball_features"] = True
+        if getattr(args, "field_edge", None):
+            opts["field_edge"] = args.field_edge
     if args.task == "centroid" and getattr(args, "terminate_on_collision", None):
         opts["terminate_on_collision"] = True
     if args.task == "centroid" and getattr(args, "collision_margin", None) is not None:
@@ -345,7 +350,7 @@ RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
                 "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
-                "ball_shaping_point", "ball_features", "pool_size",
+                "ball_shaping_point", "ball_features", "field_edge", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
                 "init_policy", "init_pad_entity_inputs") + tuple(
@@ -449,6 +454,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--time-limit: only for centroid")
     if args.ball_features and args.task != "soccer":
         raise ValueError("--ball-features: only for soccer")
+    if args.field_edge and args.task != "soccer":
+        raise ValueError("--field-edge: only for soccer")
     if args.init_pad_entity_inputs and not args.init_policy:
         raise ValueError("--init-pad-entity-inputs: only with --init-policy")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):

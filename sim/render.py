@@ -41,8 +41,9 @@ def draw(world, ax, snap=None, goals=None, reached=None, show_map=None, stride=1
     from matplotlib.colors import to_rgba
     from matplotlib.patches import Circle, Polygon, Rectangle
     snap = world.snapshot() if snap is None else snap
-    for (x0, y0, x1, y1) in world.walls:
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.35"))
+    for (x0, y0, x1, y1), stops in zip(world.walls, getattr(world, "wall_stops", ["all"] * len(world.walls))):
+        # a wall the ball passes (soccer's slope for the ball) is drawn lighter, so the ball on it shows
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.75" if stops == "all_but_ball" else "0.35"))
     colour = robot_colour if colours is None else colours.__getitem__
     if goals is not None and goal_colours is not None:
         for g, c in zip(goals, goal_colours):

@@ -3,7 +3,14 @@
 Two teams on an 18 m x 12 m field (x in [-9, 9], y in [-6, 6], world frame,
 centre at the origin) bounded by 2 m thick walls -- the paper's 45° slopes
 read as walls in 2D: they keep the ball (and the robots) in, the ball
-bouncing off them. A goal is a 1 m-radius disk at ``(+-8, 0)``, inside the
+bouncing off them. With ``field_edge="slope"`` (not the default; see
+``docs/soccer.md``, "Dead balls at the walls") the 2 m band beyond each edge
+is a slope for the ball instead: the walls at the edge stop the robots only,
+the ball rolls on into the band and is pulled back towards the field with
+``g sin 45° cos 45° = g / 2`` per axis (:meth:`sim.world.World.set_ball_slope`;
+walls at the band's outer edge stop a ball faster than about 4.4 m/s). A
+ball in a corner then rolls out of it instead of lying there out of reach,
+as on the paper's slopes. A goal is a 1 m-radius disk at ``(+-8, 0)``, inside the
 field and touching its end wall (no pocket behind a goal where the ball could
 rest out of play); robots may drive over it. The ball is the world's
 (:meth:`sim.world.World.add_ball`: 0.25 m radius, 0.45 kg, elasticity 0.8).
@@ -119,12 +126,15 @@ SIDES = {"left": -1.0, "right": 1.0}     # defend_side -> sign of the defended g
 OUTCOMES = {1: "win", -1: "loss", 0: "draw"}
 BEHIND_BALL = 0.6                        # m, ball_shaping_point="behind": robot half length 0.4 + ball radius + margin
 SHAPING_POINTS = ("ball", "behind")
+FIELD_EDGES = ("wall", "slope")          # field_edge: what stops the ball at the field's edge
+SLOPE_RUN, SLOPE_ACCEL = 2.0, 9.81 / 2   # m, the slope band beyond the edge; m/s^2, its pull (45 deg)
 MAX_TEAM = 5                             # robots per team: five 2 m apart fill the 12 m row
 
 
-def field_walls():
-    """The four boundary walls (xmin, ymin, xmax, ymax) m, world frame, outside the field."""
-    X, Y, t = FIELD_HALF[0], FIELD_HALF[1], WALL_THICKNESS
+def field_walls(offset=0.0):
+    """The four boundary walls (xmin, ymin, xmax, ymax) m, world frame, outside the field; ``offset`` m
+    moves each out from the field's edge (the slope's outer walls)."""
+    X, Y, t = FIELD_HALF[0] + offset, FIELD_HALF[1] + offset, WALL_THICKNESS
     return [(-X - t, -Y - t, -X, Y + t), (X, -Y - t, X + t, Y + t),
             (-X - t, -Y - t, X + t, -Y), (-X - t, Y, X + t, Y + t)]
 
@@ -156,8 +166,9 @@ class SoccerEnv:
     ``ball_shaping`` (per metre, 0: off) with ``reward_gamma`` and ``ball_shaping_point``
     (``"ball"`` or ``"behind"``; module docstring), ``ball_features``
     (each teammate / opponent row also holds the ball relative to that robot;
-    not in the paper, module docstring), ``record`` (keep snapshots for
-    :meth:`render`).
+    not in the paper, module docstring), ``field_edge`` (``"wall"``, or
+    ``"slope"``: a slope for the ball beyond the edge, module docstring),
+    ``record`` (keep snapshots for :meth:`render`).
     """
 
     task = "soccer"
@@ -167,7 +178,7 @@ class SoccerEnv:
                  observe_teammates=True, observe_opponents=True, opponent_observe_teammates=None,
                  opponent_observe_opponents=None, time_limit_s=45.0, defend_side="random", ball_speed=(0.5, 2.0),
                  history_steps=3, history_stride=5, reward_scales=None, ball_shaping=0.0, reward_gamma=0.99,
-                 record=True, ball_shaping_point="ball", ball_features=False):
+                 record=True, ball_shaping_point="ball", ball_features=False, field_edge="wall"):
         self.robot_range = _count_range("n_robots", n_robots, 1, MAX_TEAM)
         self.opponent_range = _count_range("n_opponents", n_opponents, 0, MAX_TEAM)
         if not (isinstance(bot_strength, (int, float, np.integer, np.floating)) and 0 <= bot_strength <= 1):
@@ -191,6 +202,9 @@ class SoccerEnv:
             raise ValueError(f"reward_gamma must be in (0, 1], got {reward_gamma!r}")
         if ball_shaping_point not in SHAPING_POINTS:
             raise ValueError(f"ball_shaping_point must be one of {SHAPING_POINTS}, got {ball_shaping_point!r}")
+        if field_edge not in FIELD_EDGES:
+            raise ValueError(f"field_edge must be one of {FIELD_EDGES}, got {field_edge!r}")
+        self.field_edge = field_edge
         self.ball_shaping, self.reward_gamma = float(ball_shaping), float(reward_gamma)
         self.ball_shaping_point = ball_shaping_point
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
@@ -285,12 +299,19 @@ class SoccerEnv:
 
     def _start(self, team_pos, team_yaw, opp_pos, opp_yaw, ball_pos, ball_vel, side, bot_seed):
         X, Y = FIELD_HALF
-        w = World(bounds=(-X - WALL_THICKNESS, -Y - WALL_THICKNESS, X + WALL_THICKNESS, Y + WALL_THICKNESS))
+        slope = self.field_edge == "slope"
+        pad = WALL_THICKNESS + SLOPE_RUN * slope
+        w = World(bounds=(-X - pad, -Y - pad, X + pad, Y + pad))
         for rect in field_walls():
-            w.add_wall(*rect)
+            w.add_wall(*rect, stops="all_but_ball" if slope else "all")
+        if slope:
+            for rect in field_walls(SLOPE_RUN):
+                w.add_wall(*rect, stops="ball")
         for p, th in zip(np.vstack([team_pos, opp_pos]), np.concatenate([team_yaw, opp_yaw])):
             w.add_robot(p[0], p[1], th)
         w.add_ball(ball_pos[0], ball_pos[1], velocity=ball_vel)
+        if slope:
+            w.set_ball_slope((-X, -Y, X, Y), SLOPE_ACCEL)
         self.world = w.finalize()
         self.n_agents, self.n_opponents = len(team_pos), len(opp_pos)
         self.defend_goal, self.attack_goal = np.array([side * GOAL_X, 0.0]), np.array([-side * GOAL_X, 0.0])
@@ -427,7 +448,8 @@ class SoccerEnv:
         colours = [SOCCER_TEAMS[0]] * R + [SOCCER_TEAMS[1]] * O
         goals, gcol = np.stack([self.defend_goal, self.attack_goal]), SOCCER_TEAMS
         title = title or f"soccer {R} v {O}" + (f": {self.outcome}" if self.outcome else "")
-        extent = (-FIELD_HALF[0] - 1, -FIELD_HALF[1] - 1, FIELD_HALF[0] + 1, FIELD_HALF[1] + 1)
+        m = SLOPE_RUN + 0.5 if self.field_edge == "slope" else 1.0       # m of margin around the field
+        extent = (-FIELD_HALF[0] - m, -FIELD_HALF[1] - m, FIELD_HALF[0] + m, FIELD_HALF[1] + m)
         if path is not None:
             if not self._snaps:
                 raise ValueError("nothing recorded: create the env with record=True")

@@ -23,7 +23,14 @@ static body with ``max_force = mu * m * g`` (Coulomb friction on a flat floor).
 Walls are static axis-aligned rectangles. They are also rasterised once per
 episode (0.05 m cells) so the robot's local occupancy map -- the paper's
 4.35 m x 2.85 m height scan, sampled on a 0.15 m grid of 29 x 19 points -- is
-a vectorised NumPy lookup, not thousands of pymunk queries.
+a vectorised NumPy lookup, not thousands of pymunk queries. A wall stops
+everything, or everything but the ball, or only the ball (collision
+filters); the raster holds the walls that stop robots.
+
+A slope for the ball (:meth:`World.set_ball_slope`, the soccer field's edge):
+outside a rectangle of flat floor, the ball's centre feels a horizontal
+acceleration back towards it, per axis, ``a`` m/s^2 (a 45 deg slope: ``g sin
+45 cos 45 = g / 2``), added to its velocity before every physics step.
 
 Speed. pymunk steps a few bodies in microseconds, so the Python around it is
 what a user waits for: states are read and written in bulk (:mod:`sim.pymunk_calls`),
@@ -57,6 +64,10 @@ MAP_NX, MAP_NY = 29, 19                     # 29 * 0.15 = 4.35 m, 19 * 0.15 = 2.
 RASTER_RES = 0.05                           # wall raster cell (m)
 
 WALL, ROBOT, BOX, BALL = 1, 2, 3, 4         # collision types
+WALL_STOPS = ("all", "all_but_ball", "ball")   # what a wall stops (add_wall's ``stops``)
+# collision filter bits: an all-but-ball wall lets the ball through, a ball-only wall every other body
+_ALL_BUT_BALL_WALL, _BALL_ONLY_WALL = 0b01, 0b10
+_ALL_BITS = pymunk.ShapeFilter.ALL_MASKS()
 
 
 def clip_command(cmd):
@@ -120,21 +131,42 @@ class World:
         self.space.gravity = (0.0, 0.0)
         _ = self.space.static_body      # created lazily by pymunk: create it now so bulk get/set sees it
         self.walls: list[tuple[float, float, float, float]] = []
+        self.wall_stops: list[str] = []          # per wall: "all", "all_but_ball" or "ball"
+        self.ball_slope = None                   # (flat lower corner (2,), upper corner (2,), accel m/s^2)
         self.robots, self._ctrl, self.boxes, self.ball = [], [], [], None
         self._finalized = False
 
     # ---- building -------------------------------------------------------------
-    def add_wall(self, xmin, ymin, xmax, ymax):
-        """Static axis-aligned rectangle [xmin, xmax] x [ymin, ymax] (m, world frame)."""
+    def add_wall(self, xmin, ymin, xmax, ymax, stops="all"):
+        """Static axis-aligned rectangle [xmin, xmax] x [ymin, ymax] (m, world frame) that stops ``stops``:
+        ``"all"`` bodies, ``"all_but_ball"`` (robots and boxes; the ball passes), or only the ``"ball"``."""
         if not (xmax > xmin and ymax > ymin):
             raise ValueError(f"wall needs xmax > xmin and ymax > ymin, got {(xmin, ymin, xmax, ymax)}")
+        if stops not in WALL_STOPS:
+            raise ValueError(f"stops must be one of {WALL_STOPS}, got {stops!r}")
         self._check_building()
         shape = pymunk.Poly(self.space.static_body,
                             [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)])
         # pymunk multiplies elasticities: walls 1.0 so the ball (0.8) bounces, robots (0) do not
         shape.friction, shape.elasticity, shape.collision_type = 0.5, 1.0, WALL
+        if stops != "all":
+            shape.filter = pymunk.ShapeFilter(categories=_ALL_BUT_BALL_WALL if stops == "all_but_ball" else _BALL_ONLY_WALL)
         self.space.add(shape)
         self.walls.append((float(xmin), float(ymin), float(xmax), float(ymax)))
+        self.wall_stops.append(stops)
+
+    def set_ball_slope(self, flat, accel):
+        """Outside ``flat`` = (xmin, ymin, xmax, ymax) m the ball's centre is on a slope that pulls it back
+        with ``accel`` m/s^2 per axis (module docstring). Call before :meth:`finalize`, after :meth:`add_ball`."""
+        self._check_building()
+        if self.ball is None:
+            raise ValueError("set_ball_slope needs a ball (add_ball first)")
+        xmin, ymin, xmax, ymax = map(float, flat)
+        if not (xmax > xmin and ymax > ymin and np.isfinite([xmin, ymin, xmax, ymax]).all()):
+            raise ValueError(f"flat must be (xmin, ymin, xmax, ymax) with max > min, got {flat!r}")
+        if not (np.isfinite(accel) and accel > 0):
+            raise ValueError(f"accel must be a finite number > 0 (m/s^2), got {accel!r}")
+        self.ball_slope = (np.array([xmin, ymin]), np.array([xmax, ymax]), float(accel))
 
     def add_robot(self, x, y, yaw=0.0):
         """A robot at (x, y) m with heading yaw rad; returns its index."""
@@ -143,6 +175,7 @@ class World:
         body.position, body.angle = (float(x), float(y)), float(yaw)
         shape = pymunk.Poly.create_box(body, ROBOT_SIZE)
         shape.friction, shape.elasticity, shape.collision_type = 0.5, 0.0, ROBOT
+        shape.filter = pymunk.ShapeFilter(mask=_ALL_BITS ^ _BALL_ONLY_WALL)
         ctrl = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         ctrl.position = body.position
         self.space.add(body, shape, ctrl, *self._drag_joints(ctrl, body, ROBOT_MAX_FORCE,
@@ -158,6 +191,7 @@ class World:
         body.position, body.angle = (float(x), float(y)), float(yaw)
         shape = pymunk.Poly.create_box(body, (size, size))
         shape.friction, shape.elasticity, shape.collision_type = 0.5, 0.1, BOX
+        shape.filter = pymunk.ShapeFilter(mask=_ALL_BITS ^ _BALL_ONLY_WALL)
         f = mu * mass * G
         # Torque limit: friction force times the mean lever arm of a uniform square (~0.38 side).
         self.space.add(body, shape, *self._drag_joints(self.space.static_body, body, f, 0.38 * size * f))
@@ -172,6 +206,7 @@ class World:
         body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0, radius))
         body.position, body.velocity = (float(x), float(y)), (float(velocity[0]), float(velocity[1]))
         shape = pymunk.Circle(body, radius)
+        shape.filter = pymunk.ShapeFilter(mask=_ALL_BITS ^ _ALL_BUT_BALL_WALL)
         shape.friction, shape.elasticity, shape.collision_type = 0.3, elasticity, BALL
         f = mu * mass * G
         self.space.add(body, shape, *self._drag_joints(self.space.static_body, body, f, radius * f))
@@ -197,7 +232,9 @@ class World:
         nx = int(np.ceil((xmax - xmin) / RASTER_RES))
         ny = int(np.ceil((ymax - ymin) / RASTER_RES))
         self.raster = np.zeros((nx, ny), dtype=bool)     # [i, j]: cell centre x0+(i+.5)res, y0+(j+.5)res
-        for (x0, y0, x1, y1) in self.walls:
+        for (x0, y0, x1, y1), stops in zip(self.walls, self.wall_stops):
+            if stops == "ball":                          # the raster is what stops a robot
+                continue
             i0 = max(int(np.ceil((x0 - xmin) / RASTER_RES - 0.5)), 0)
             i1 = min(int(np.floor((x1 - xmin) / RASTER_RES - 0.5)), nx - 1)
             j0 = max(int(np.ceil((y0 - ymin) / RASTER_RES - 0.5)), 0)
@@ -383,18 +420,25 @@ def step_worlds(worlds, n=1):
     work = []
     for w, a, b in zip(worlds, b0, b0[1:]):
         w._setbuf.set_float_buf(rec[a:b])
-        work.append((w, w._calls, len(w.robots) > 0, slice(a * row, b * row)))
+        work.append((w, w._calls, len(w.robots) > 0 or w.ball_slope is not None, slice(a * row, b * row)))
+    # balls on a slope: (row in S, flat floor's lower and upper corners (2,) m, accel * dt m/s)
+    sloped = [(a + w._ball_row, w.ball_slope[0], w.ball_slope[1], w.ball_slope[2] * w.dt)
+              for w, a in zip(worlds, b0) if w.ball_slope is not None]
     S_bytes = memoryview(S).cast("B")
     for _ in range(int(n)):
+        if len(robots) or sloped:
+            rec[:] = S[:, 3:6]                   # [vx, vy, omega] of every body, unchanged ...
         if len(robots):
             # rotate with the yaw at the end of this step (pymunk integrates velocity
             # first): the body-frame velocity then equals the command in steady state
             yaw = S[robots, 0] + dwz
             c, s = np.cos(yaw), np.sin(yaw)
-            rec[:] = S[:, 3:6]                   # [vx, vy, omega] of every body, unchanged ...
             rec[ctrl, 0] = c * vx - s * vy       # ... except the control bodies:
             rec[ctrl, 1] = s * vx + c * vy       # body-frame command -> world frame
             rec[ctrl, 2] = wz
+        for g, lo, hi, dv in sloped:             # ... and a ball off the flat floor: v += a dt towards it
+            p = S[g, 1:3]
+            rec[g, :2] += dv * ((p < lo).astype(np.float64) - (p > hi))
         for w, calls, moving, span in work:
             if moving:
                 calls.set_velocities()

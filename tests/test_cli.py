@@ -390,6 +390,19 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert cli.main(["reproduce", "soccer", "--aware", str(rich / "policy.npz"), "--unaware", u,
                      "--out", str(tmp_path / "w")]) == 2
     assert "ball_features" in capsys.readouterr().err and not (tmp_path / "w").exists()
+    # a policy trained on the slope field plays on it, and the report refuses a pair from two fields
+    sloped = tmp_path / "sloped"
+    assert cli.main(["train", "soccer", "--field-edge", "slope", "--out", str(sloped)] + small) == 0
+    slope_policy = load_policy(sloped / "policy.npz")
+    assert slope_policy.spec["extra"]["env_options"]["field_edge"] == "slope"
+    from multientity.cmd_reproduce_soccer import field_edge
+    assert field_edge(slope_policy, "bot") == "slope" and field_edge(load_policy(u), "still") == "wall"
+    capsys.readouterr()
+    assert cli.main(["reproduce", "soccer", "--aware", str(sloped / "policy.npz"), "--unaware", u,
+                     "--out", str(tmp_path / "v")]) == 2
+    assert "different fields" in capsys.readouterr().err and not (tmp_path / "v").exists()
+    assert cli.main(["train", "navigation", "--field-edge", "slope", "--out", str(tmp_path / "n")] + small[:-2]) == 2
+    assert "--field-edge" in capsys.readouterr().err
 
 
 def test_soccer_report_names_policies_by_as_many_folders_as_tell_them_apart():

@@ -93,6 +93,33 @@ def test_field_boundary_holds_a_ball_fired_hard_at_a_wall(angle, speed):
     assert (np.sign(vel[:, axis]) == -np.sign(v[axis])).any()                 # ... and came back
 
 
+def test_slope_edge_lets_the_ball_roll_up_and_back_and_keeps_the_robots_in():
+    """field_edge="slope": a ball fired at a side wall or into a corner at 4 m/s rolls past the field's
+    edge onto the 2 m slope (never past it), comes back into the field and does not come to rest on the
+    slope; robots still stop at the edge. With walls the same ball never passes the edge."""
+    from sim.soccer import SLOPE_RUN
+    for angle in (0.5 * math.pi, 0.27 * math.pi):
+        v = 4.0 * np.array([math.cos(angle), math.sin(angle)])
+        peak = {}
+        for edge in ("wall", "slope"):
+            env = soccer(time_limit_s=8.0, field_edge=edge)
+            env.reset_to([[-6.0, -4.0]], [0.0], [[6.0, -4.0]], [math.pi], [0.0, 2.0], v)
+            track = []
+            while not env.done:
+                env.step(_zeros(env), observe=False)
+                track.append(env.world.ball_pos.copy())
+            track = np.array(track)
+            peak[edge] = np.abs(track).max(0)
+            if edge == "slope" and env.outcome is None:
+                assert (np.abs(track[-1]) < np.array(HALF)).all()            # back on the field at the end
+        assert (peak["wall"] < np.array(HALF)).all()
+        assert (peak["slope"] > np.array(HALF)).any() and (peak["slope"] < np.array(HALF) + SLOPE_RUN).all()
+    env = soccer(time_limit_s=3.0, field_edge="slope")
+    env.reset_to([[7.0, 4.0], [-7.0, -5.0]], [0.3, -math.pi / 2], [], [], [0.0, 0.0])
+    _run(env, np.array([[2.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    assert (np.abs(env.world.robot_pos) < np.array(HALF)).all() and env.world.contact_robot_wall.all()
+
+
 def test_robots_cannot_leave_the_field():
     env = soccer(time_limit_s=3.0)
     env.reset_to([[7.0, 4.0], [-7.0, -5.0]], [0.3, -math.pi / 2], [], [], [0.0, 0.0])
@@ -481,7 +508,7 @@ def test_opponent_callables_of_the_wrong_shape_or_nan_raise_and_change_nothing(b
     (dict(time_limit_s=0), "time_limit_s"), (dict(defend_side="north"), "defend_side"),
     (dict(ball_speed=(3.0, 1.0)), "ball_speed"), (dict(ball_speed=2.0), "ball_speed"),
     (dict(history_stride=0), "history_stride"), (dict(reward_scales={"goal": 1.0}), "reward_scales"),
-    (dict(n_goals=2), "unknown option"),
+    (dict(n_goals=2), "unknown option"), (dict(field_edge="ice"), "field_edge"),
 ])
 def test_bad_options_raise_value_error_naming_the_argument(opts, name):
     with pytest.raises(ValueError, match=name):
@@ -538,12 +565,12 @@ def test_same_seed_same_match_bit_for_bit():
     assert all(np.array_equal(o1[k], o2[k]) for k in o1)
 
 
-@pytest.mark.parametrize("fixed_entity_pad", [False, True])
-def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
+@pytest.mark.parametrize("fixed_entity_pad,field_edge", [(False, "wall"), (True, "wall"), (False, "slope")])
+def test_vec_batched_step_equals_per_env_step(fixed_entity_pad, field_edge):
     """sim.VecEnv steps SoccerEnvs in one pass (step_batch / observe_batch, the opponents' observations
     in one more); the outputs equal those of each env stepped alone, bit for bit, through auto-resets,
-    with a different opponent in every env."""
-    kw = dict(n_robots=(1, 3), n_opponents=(0, 3), time_limit_s=1.2, record=False)
+    with a different opponent in every env, on either field."""
+    kw = dict(n_robots=(1, 3), n_opponents=(0, 3), time_limit_s=1.2, record=False, field_edge=field_edge)
     venv = sim.make_vec("soccer", n_envs=4, seed=5, fixed_entity_pad=fixed_entity_pad, **kw)
     assert venv._observe_batch is not None
     singles = [SoccerEnv(seed=np.random.SeedSequence([5, e]), **kw) for e in range(4)]

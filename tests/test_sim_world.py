@@ -94,6 +94,58 @@ def test_ball_bounces_off_wall():
     assert w.ball_vel[0] < -1.0 and w.ball_pos[0] < 1.75
 
 
+def test_a_wall_stops_what_it_is_told_to_stop():
+    """stops="all_but_ball": the ball passes, a robot and a box are stopped; stops="ball": the reverse.
+    The raster (the robots' local map) holds the walls that stop robots."""
+    for stops, ball_passes in (("all_but_ball", True), ("ball", False)):
+        w = World(bounds=(-10, -10, 10, 10))
+        w.add_wall(2.0, -6.0, 2.5, 6.0, stops=stops)
+        w.add_robot(0.0, 3.0)
+        w.add_box(0.0, -3.0)
+        w.add_ball(0.0, 0.0)
+        w.finalize()
+        w.ball.velocity = (4.0, 0.0)
+        w.boxes[0].velocity = (6.0, 0.0)
+        w._read_state()
+        for _ in range(120):
+            w.set_velocity_commands([[2.0, 0.0, 0.0]])
+            w.step(1)
+        assert (w.ball_pos[0] > 2.5) == ball_passes
+        assert (w.robot_pos[0, 0] > 2.5) == (not ball_passes) and (w.box_pos[0, 0] > 2.5) == (not ball_passes)
+        assert w.raster.any() == (stops == "all_but_ball")
+    with pytest.raises(ValueError, match="stops"):
+        World().add_wall(0, 0, 1, 1, stops="robots")
+
+
+def test_a_ball_off_the_flat_floor_rolls_back_and_on_it_feels_nothing():
+    """set_ball_slope((-5, -5, 5, 5), 4.905): a ball at rest beyond x = 5 and y = 5 gains velocity back
+    towards the flat floor in both axes, by (accel - rolling friction) * dt per physics step; one at rest
+    on the flat floor stays at rest; each finds its way back inside."""
+    def ball_at(x, y):
+        w = World(bounds=(-10, -10, 10, 10))
+        w.add_ball(x, y)
+        w.set_ball_slope((-5.0, -5.0, 5.0, 5.0), 4.905)
+        return w.finalize()
+    w = ball_at(6.0, -6.0)
+    w.step(1)
+    friction = 0.05 * 9.81                             # add_ball's mu * g, m/s^2
+    np.testing.assert_allclose(w.ball_vel, [-(4.905 - friction / np.sqrt(2)) * 0.02,
+                                            (4.905 - friction / np.sqrt(2)) * 0.02], rtol=1e-6)
+    w.step(200)
+    assert (np.abs(w.ball_pos) < 5.0).all()
+    still = ball_at(4.0, 4.0)
+    still.step(50)
+    assert still.ball_pos.tolist() == [4.0, 4.0] and still.ball_vel.tolist() == [0.0, 0.0]
+    with pytest.raises(ValueError, match="needs a ball"):
+        World().set_ball_slope((-1, -1, 1, 1), 1.0)
+    for flat, accel, match in (((1, -1, -1, 1), 1.0, "flat"), ((-1, -1, 1, 1), 0.0, "accel"),
+                               ((-1, -1, 1, 1), float("nan"), "accel")):
+        w = World()
+        w.add_ball(0.0, 0.0)
+        with pytest.raises(ValueError, match=match):
+            w.set_ball_slope(flat, accel)
+
+
 def test_robot_robot_contact_recorded():
     w = World(bounds=(-10, -10, 10, 10))
     w.add_robot(0.0, 0.0, 0.0)
@@ -267,3 +319,32 @@ def test_step_worlds_is_bit_identical_to_the_per_world_loop(monkeypatch):
     with pytest.raises(ValueError, match="finalize"):
         step_worlds([World()])
     step_worlds([])                                    # nothing to do
+
+
+def test_step_worlds_with_a_sloped_ball_is_bit_identical_alone_and_in_a_batch():
+    """A ball on a slope (with robots pushing it, and in a world without robots) steps to the same bits
+    in a batch with an unsloped world as alone."""
+    def scenes():
+        out = []
+        for robots, slope in (([(4.0, 0.0, 0.0)], True), ([], True), ([(0.0, 0.0, 0.5)], False)):
+            w = World(bounds=(-10, -10, 10, 10))
+            w.add_wall(-6.0, 5.0, 6.0, 5.5, stops="all_but_ball")
+            for r in robots:
+                w.add_robot(*r)
+            w.add_ball(4.9, 0.3)
+            if slope:
+                w.set_ball_slope((-5.0, -4.0, 5.0, 4.0), 4.905)
+            out.append(w.finalize())
+            w.ball.velocity = (1.0, 3.0)
+            w._read_state()
+        return out
+    batched, alone = scenes(), scenes()
+    for k in range(20):
+        for w in (batched[0], alone[0], batched[2], alone[2]):
+            w.set_velocity_commands([[2.0, 0.3 * (k % 3 - 1), 0.1]])
+        step_worlds(batched, 5)
+        for w in alone:
+            w.step(5)
+    for a, b in zip(batched, alone):
+        assert _same_bits(a._state, b._state) and _same_bits(a.ball_pos, b.ball_pos)
+    assert batched[0].ball_pos[0] > 5.0 or batched[0].ball_pos[1] > 4.0 or batched[1].ball_pos[1] > 4.0

@@ -1,0 +1,115 @@
+"""Why matches against the bot end in draws: how long the ball sits still, where, and who is on it.
+
+    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/stuck_scan.py TEAM [--matches 100] [--stuck-s 10] [--field-edge wall|slope]
+
+TEAM is a soccer checkpoint (Beta-mean actions) or ``bot`` (the full-strength scripted bot as the
+learning team). The opponents are the env's full-strength ``"bot"``; single 3-v-3 matches seeded
+10000 + k, the side each team defends drawn per match as in training.
+
+A *stuck* spell is a run of decisions in which the ball stays within 0.5 m of where the run began
+(world frame). Per match the script keeps the longest spell, where the ball was during it (a
+*corner*: within 1.5 m of a side wall and of an end wall, ball centre; *wall*: within 1.0 m of one
+wall; else *open*), in whose half (the team's own half or the half it attacks), and in what share
+of the spell's decisions a robot of each team touched the ball. It prints one line per match and a
+summary of the draws whose longest spell lasts at least ``--stuck-s`` seconds.
+"""
+
+import argparse
+import pathlib
+import sys
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(ROOT))
+
+import sim  # noqa: E402
+from rl import load_policy  # noqa: E402
+from sim.soccer import FIELD_HALF  # noqa: E402
+from sim.soccer_bot import SoccerBot  # noqa: E402
+
+SEED0 = 10000
+STILL_M = 0.5                      # m, the ball within this of a spell's first position counts as still
+CORNER_M, WALL_M = 1.5, 1.0        # m, ball centre to the walls (see the docstring)
+
+
+def longest_spell(ball_pos):
+    """(first, last) decision indices of the longest run in which ``ball_pos (T, 2)`` stays within STILL_M
+    of the run's first position."""
+    best, start = (0, 0), 0
+    for t in range(1, len(ball_pos)):
+        if np.hypot(*(ball_pos[t] - ball_pos[start])) > STILL_M:
+            start = t
+        if t - start > best[1] - best[0]:
+            best = (start, t)
+    return best
+
+
+def where(p, attack_goal):
+    """'corner', 'wall' or 'open', and 'own half' or 'attacked half', for ball position p (2,) m."""
+    gap = np.asarray(FIELD_HALF) - np.abs(p)                   # to the end wall (x) and side wall (y)
+    place = "corner" if (gap < CORNER_M).all() else "wall" if (gap < WALL_M).any() else "open"
+    half = "attacked half" if p[0] * np.sign(attack_goal[0]) > 0 else "own half"
+    return place, half
+
+
+def play(team, seed, edge):
+    """One match; returns outcome, ball positions (T, 2) m, team and opponent ball contacts (T,) bool, the
+    attacked goal (2,) m and dt s."""
+    env = sim.make("soccer", n_robots=3, n_opponents=3, opponent="bot", seed=seed, record=False,
+                   field_edge=edge)
+    obs = env.reset(seed=seed)
+    if isinstance(team, SoccerBot):
+        team.reset(seed + 1)
+    A = env.n_agents
+    ball, mine, theirs = [], [], []
+    while not env.done:
+        a = team(env.world_state()) if isinstance(team, SoccerBot) else team.act(obs, deterministic=True)
+        obs = env.step(a)[0]
+        touch = env.world.contact_robot_ball
+        ball.append(env.world.ball_pos.copy())
+        mine.append(bool(touch[:A].any()))
+        theirs.append(bool(touch[A:].any()))
+    return env.outcome, np.array(ball), np.array(mine), np.array(theirs), env.world_state()["attack_goal"], env.dt
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("team", help="a soccer checkpoint, or bot")
+    ap.add_argument("--matches", type=int, default=100)
+    ap.add_argument("--stuck-s", type=float, default=10.0, help="a draw's spell this long counts as stuck")
+    ap.add_argument("--field-edge", choices=("wall", "slope"), default="wall", help="the field's edge (default wall)")
+    args = ap.parse_args()
+    if args.matches < 1 or args.stuck_s <= 0:
+        raise SystemExit("--matches must be >= 1 and --stuck-s > 0")
+    team = SoccerBot() if args.team == "bot" else load_policy(args.team)
+    rows = []
+    for k in range(args.matches):
+        outcome, ball, mine, theirs, attack, dt = play(team, SEED0 + k, args.field_edge)
+        t0, t1 = longest_spell(ball)
+        place, half = where(ball[t0:t1 + 1].mean(axis=0), attack)
+        row = {"seed": SEED0 + k, "outcome": outcome, "spell_s": (t1 - t0) * dt, "place": place, "half": half,
+               "team_touch": mine[t0:t1 + 1].mean(), "opp_touch": theirs[t0:t1 + 1].mean(),
+               "end_in_spell": t1 == len(ball) - 1}
+        rows.append(row)
+        print(f"{row['seed']} {outcome:4s} longest still spell {row['spell_s']:5.1f} s"
+              f"{' (to the end)' if row['end_in_spell'] else ''}: {place}, {half}; touched in "
+              f"{row['team_touch']:.0%} of it by the team, {row['opp_touch']:.0%} by the bot", flush=True)
+    n = len(rows)
+    tally = {o: sum(r["outcome"] == o for r in rows) for o in ("win", "draw", "loss")}
+    draws = [r for r in rows if r["outcome"] == "draw"]
+    stuck = [r for r in draws if r["spell_s"] >= args.stuck_s]
+    print(f"\n{args.team} against the bot, field edge {args.field_edge}, {n} matches (seeds {SEED0}..{SEED0 + n - 1}): "
+          f"wins {tally['win']}, draws {tally['draw']}, losses {tally['loss']}")
+    print(f"draws whose ball sat still for >= {args.stuck_s:g} s: {len(stuck)} of {len(draws)}")
+    for key in ("place", "half"):
+        values = sorted({r[key] for r in stuck})
+        print(f"  by {key}: " + ", ".join(f"{v} {sum(r[key] == v for r in stuck)}" for v in values))
+    if stuck:
+        print(f"  touched by the bot in >= half the spell: {sum(r['opp_touch'] >= 0.5 for r in stuck)}; "
+              f"by the team: {sum(r['team_touch'] >= 0.5 for r in stuck)}; spell lasting to the end: "
+              f"{sum(r['end_in_spell'] for r in stuck)}; median spell {np.median([r['spell_s'] for r in stuck]):.1f} s")
+
+
+if __name__ == "__main__":
+    main()
