@@ -368,3 +368,9 @@ for s in 3 4; do
   multientity compare-mpc --checkpoint runs/s19/centroid_ramp_s$s/policy.npz --scaling --no-gif --out runs/s19/cmp_centroid_ramp_s$s; done
 # (copied to $R14D/centroid_ramp_sN/ likewise)
 python $R14D/centroid_recipes.py > $R14D/centroid_recipes.md
+
+# ---- round 15 (session 20): the centroid: a neighbour radius at test time only (no training) ----
+R15D=reports/navigation/learner/round15
+python $R15D/comm_radius.py checkpoints/centroid_gee.npz reports/navigation/learner/round13/centroid_ramp_s{1,2}/policy.npz \
+  reports/navigation/learner/round14/centroid_ramp_s{3,4}/policy.npz > $R15D/comm_radius.txt
+
