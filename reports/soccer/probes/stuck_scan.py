@@ -10,8 +10,9 @@ A *stuck* spell is a run of decisions in which the ball stays within 0.5 m of wh
 (world frame). Per match the script keeps the longest spell, where the ball was during it (a
 *corner*: within 1.5 m of a side wall and of an end wall, ball centre; *wall*: within 1.0 m of one
 wall; else *open*), in whose half (the team's own half or the half it attacks), and in what share
-of the spell's decisions a robot of each team touched the ball. It prints one line per match and a
-summary of the draws whose longest spell lasts at least ``--stuck-s`` seconds.
+of the spell's decisions a robot of each team touched the ball; and how idle the team is: the share
+of its robot-decisions with a speed below 0.1 m/s (world frame, after the decision). It prints one line
+per match and a summary of the draws whose longest spell lasts at least ``--stuck-s`` seconds.
 """
 
 import argparse
@@ -30,6 +31,7 @@ from sim.soccer_bot import SoccerBot  # noqa: E402
 
 SEED0 = 10000
 STILL_M = 0.5                      # m, the ball within this of a spell's first position counts as still
+IDLE_MPS = 0.1                     # m/s, a robot slower than this after a decision counts as idle
 CORNER_M, WALL_M = 1.5, 1.0        # m, ball centre to the walls (see the docstring)
 
 
@@ -55,14 +57,14 @@ def where(p, attack_goal):
 
 def play(team, seed, edge):
     """One match; returns outcome, ball positions (T, 2) m, team and opponent ball contacts (T,) bool, the
-    attacked goal (2,) m and dt s."""
+    team's idle share, the attacked goal (2,) m and dt s."""
     env = sim.make("soccer", n_robots=3, n_opponents=3, opponent="bot", seed=seed, record=False,
                    field_edge=edge)
     obs = env.reset(seed=seed)
     if isinstance(team, SoccerBot):
         team.reset(seed + 1)
     A = env.n_agents
-    ball, mine, theirs = [], [], []
+    ball, mine, theirs, idle = [], [], [], []
     while not env.done:
         a = team(env.world_state()) if isinstance(team, SoccerBot) else team.act(obs, deterministic=True)
         obs = env.step(a)[0]
@@ -70,7 +72,9 @@ def play(team, seed, edge):
         ball.append(env.world.ball_pos.copy())
         mine.append(bool(touch[:A].any()))
         theirs.append(bool(touch[A:].any()))
-    return env.outcome, np.array(ball), np.array(mine), np.array(theirs), env.world_state()["attack_goal"], env.dt
+        idle.append(np.hypot(*env.world.robot_vel[:A].T) < IDLE_MPS)
+    return (env.outcome, np.array(ball), np.array(mine), np.array(theirs), float(np.mean(idle)),
+            env.world_state()["attack_goal"], env.dt)
 
 
 def main():
@@ -85,22 +89,26 @@ def main():
     team = SoccerBot() if args.team == "bot" else load_policy(args.team)
     rows = []
     for k in range(args.matches):
-        outcome, ball, mine, theirs, attack, dt = play(team, SEED0 + k, args.field_edge)
+        outcome, ball, mine, theirs, idle, attack, dt = play(team, SEED0 + k, args.field_edge)
         t0, t1 = longest_spell(ball)
         place, half = where(ball[t0:t1 + 1].mean(axis=0), attack)
         row = {"seed": SEED0 + k, "outcome": outcome, "spell_s": (t1 - t0) * dt, "place": place, "half": half,
                "team_touch": mine[t0:t1 + 1].mean(), "opp_touch": theirs[t0:t1 + 1].mean(),
-               "end_in_spell": t1 == len(ball) - 1}
+               "end_in_spell": t1 == len(ball) - 1, "idle": idle}
         rows.append(row)
         print(f"{row['seed']} {outcome:4s} longest still spell {row['spell_s']:5.1f} s"
               f"{' (to the end)' if row['end_in_spell'] else ''}: {place}, {half}; touched in "
-              f"{row['team_touch']:.0%} of it by the team, {row['opp_touch']:.0%} by the bot", flush=True)
+              f"{row['team_touch']:.0%} of it by the team, {row['opp_touch']:.0%} by the bot; team idle "
+              f"{idle:.0%}", flush=True)
     n = len(rows)
     tally = {o: sum(r["outcome"] == o for r in rows) for o in ("win", "draw", "loss")}
     draws = [r for r in rows if r["outcome"] == "draw"]
     stuck = [r for r in draws if r["spell_s"] >= args.stuck_s]
     print(f"\n{args.team} against the bot, field edge {args.field_edge}, {n} matches (seeds {SEED0}..{SEED0 + n - 1}): "
           f"wins {tally['win']}, draws {tally['draw']}, losses {tally['loss']}")
+    print("team idle (share of robot-decisions below 0.1 m/s), median over matches: " + ", ".join(
+        f"in {o}s {np.median([r['idle'] for r in rows if r['outcome'] == o]):.0%}" for o in ("win", "draw", "loss")
+        if tally[o]))
     print(f"draws whose ball sat still for >= {args.stuck_s:g} s: {len(stuck)} of {len(draws)}")
     for key in ("place", "half"):
         values = sorted({r[key] for r in stuck})
