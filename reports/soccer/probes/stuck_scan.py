@@ -107,8 +107,8 @@ def main():
     print(f"\n{args.team} against the bot, field edge {args.field_edge}, {n} matches (seeds {SEED0}..{SEED0 + n - 1}): "
           f"wins {tally['win']}, draws {tally['draw']}, losses {tally['loss']}")
     print("team idle (share of robot-decisions below 0.1 m/s), median over matches: " + ", ".join(
-        f"in {o}s {np.median([r['idle'] for r in rows if r['outcome'] == o]):.0%}" for o in ("win", "draw", "loss")
-        if tally[o]))
+        f"in {o}{'es' if o == 'loss' else 's'} {np.median([r['idle'] for r in rows if r['outcome'] == o]):.0%}"
+        for o in ("win", "draw", "loss") if tally[o]))
     print(f"draws whose ball sat still for >= {args.stuck_s:g} s: {len(stuck)} of {len(draws)}")
     for key in ("place", "half"):
         values = sorted({r[key] for r in stuck})
