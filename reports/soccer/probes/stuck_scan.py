@@ -13,6 +13,8 @@ wall; else *open*), in whose half (the team's own half or the half it attacks), 
 of the spell's decisions a robot of each team touched the ball; and how idle the team is: the share
 of its robot-decisions with a speed below 0.1 m/s (world frame, after the decision). It prints one line
 per match and a summary of the draws whose longest spell lasts at least ``--stuck-s`` seconds.
+``--sheet-seed S --sheet OUT.png``: instead, play match seed S and write 12 evenly spaced frames of it
+as one picture.
 """
 
 import argparse
@@ -55,10 +57,28 @@ def where(p, attack_goal):
     return place, half
 
 
-def play(team, seed, edge):
+def contact_sheet(env, path, frames=12, columns=4):
+    """12 evenly spaced frames of ``env``'s recorded match as one PNG at ``path``."""
+    import tempfile
+
+    from PIL import Image
+    with tempfile.TemporaryDirectory() as tmp:
+        gif = Image.open(env.render(pathlib.Path(tmp) / "match.gif"))
+        shots = []
+        for i in np.linspace(0, gif.n_frames - 1, frames).round().astype(int):
+            gif.seek(int(i))
+            shots.append(gif.convert("RGB").resize((gif.width // 2, gif.height // 2)))
+    w, h = shots[0].size
+    sheet = Image.new("RGB", (w * columns, h * -(-frames // columns)), "white")
+    for k, shot in enumerate(shots):
+        sheet.paste(shot, ((k % columns) * w, (k // columns) * h))
+    sheet.save(path)
+
+
+def play(team, seed, edge, record=False):
     """One match; returns outcome, ball positions (T, 2) m, team and opponent ball contacts (T,) bool, the
     team's idle share, the attacked goal (2,) m and dt s."""
-    env = sim.make("soccer", n_robots=3, n_opponents=3, opponent="bot", seed=seed, record=False,
+    env = sim.make("soccer", n_robots=3, n_opponents=3, opponent="bot", seed=seed, record=record,
                    field_edge=edge)
     obs = env.reset(seed=seed)
     if isinstance(team, SoccerBot):
@@ -73,6 +93,8 @@ def play(team, seed, edge):
         mine.append(bool(touch[:A].any()))
         theirs.append(bool(touch[A:].any()))
         idle.append(np.hypot(*env.world.robot_vel[:A].T) < IDLE_MPS)
+    if record:
+        return env
     return (env.outcome, np.array(ball), np.array(mine), np.array(theirs), float(np.mean(idle)),
             env.world_state()["attack_goal"], env.dt)
 
@@ -83,10 +105,19 @@ def main():
     ap.add_argument("--matches", type=int, default=100)
     ap.add_argument("--stuck-s", type=float, default=10.0, help="a draw's spell this long counts as stuck")
     ap.add_argument("--field-edge", choices=("wall", "slope"), default="wall", help="the field's edge (default wall)")
+    ap.add_argument("--sheet-seed", type=int, default=None, help="draw this match seed instead")
+    ap.add_argument("--sheet", default=None, help="where --sheet-seed's picture goes (.png)")
     args = ap.parse_args()
     if args.matches < 1 or args.stuck_s <= 0:
         raise SystemExit("--matches must be >= 1 and --stuck-s > 0")
+    if (args.sheet_seed is None) != (args.sheet is None):
+        raise SystemExit("--sheet-seed and --sheet go together")
     team = SoccerBot() if args.team == "bot" else load_policy(args.team)
+    if args.sheet is not None:
+        env = play(team, args.sheet_seed, args.field_edge, record=True)
+        contact_sheet(env, args.sheet)
+        print(f"match seed {args.sheet_seed}: {env.outcome}; 12 frames in {args.sheet}")
+        return
     rows = []
     for k in range(args.matches):
         outcome, ball, mine, theirs, idle, attack, dt = play(team, SEED0 + k, args.field_edge)
