@@ -4,13 +4,15 @@ Two teams on an 18 m x 12 m field (x in [-9, 9], y in [-6, 6], world frame,
 centre at the origin) bounded by 2 m thick walls -- the paper's 45° slopes
 read as walls in 2D: they keep the ball (and the robots) in, the ball
 bouncing off them. With ``field_edge="slope"`` (not the default; see
-``docs/soccer.md``, "Dead balls at the walls") the 2 m band beyond each edge
-is a slope for the ball instead: the walls at the edge stop the robots only,
-the ball rolls on into the band and is pulled back towards the field with
-``g sin 45° cos 45° = g / 2`` per axis (:meth:`sim.world.World.set_ball_slope`;
-walls at the band's outer edge stop a ball faster than about 4.4 m/s). A
-ball in a corner then rolls out of it instead of lying there out of reach,
-as on the paper's slopes. A goal is a 1 m-radius disk at ``(+-8, 0)``, inside the
+``docs/soccer.md``, "The paper's slopes for the ball") the 2 m band beyond
+each edge is a slope for the ball instead: the walls at the edge stop the
+robots only, the ball rolls on into the band and is pulled back towards the
+field with ``g sin 45° cos 45° = g / 2`` per axis
+(:meth:`sim.world.World.set_ball_slope`; walls at the band's outer edge stop
+a ball faster than about 4.4 m/s). A ball pushed into a wall or a corner
+then rides up the slope and rolls back instead of being held against a
+wall; one that comes to rest at the slope's foot stays there, as on the
+paper's field. A goal is a 1 m-radius disk at ``(+-8, 0)``, inside the
 field and touching its end wall (no pocket behind a goal where the ball could
 rest out of play); robots may drive over it. The ball is the world's
 (:meth:`sim.world.World.add_ball`: 0.25 m radius, 0.45 kg, elasticity 0.8).

@@ -150,7 +150,8 @@ class World:
         # pymunk multiplies elasticities: walls 1.0 so the ball (0.8) bounces, robots (0) do not
         shape.friction, shape.elasticity, shape.collision_type = 0.5, 1.0, WALL
         if stops != "all":
-            shape.filter = pymunk.ShapeFilter(categories=_ALL_BUT_BALL_WALL if stops == "all_but_ball" else _BALL_ONLY_WALL)
+            bit = _ALL_BUT_BALL_WALL if stops == "all_but_ball" else _BALL_ONLY_WALL
+            shape.filter = pymunk.ShapeFilter(categories=bit)
         self.space.add(shape)
         self.walls.append((float(xmin), float(ymin), float(xmax), float(ymax)))
         self.wall_stops.append(stops)

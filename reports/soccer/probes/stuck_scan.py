@@ -1,6 +1,7 @@
 """Why matches against the bot end in draws: how long the ball sits still, where, and who is on it.
 
-    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/stuck_scan.py TEAM [--matches 100] [--stuck-s 10] [--field-edge wall|slope]
+    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/stuck_scan.py TEAM [--matches 100] [--stuck-s 10]
+        [--field-edge wall|slope] [--sheet-seed S --sheet OUT.png]
 
 TEAM is a soccer checkpoint (Beta-mean actions) or ``bot`` (the full-strength scripted bot as the
 learning team). The opponents are the env's full-strength ``"bot"``; single 3-v-3 matches seeded
