@@ -54,6 +54,12 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "bf3v3_s0 (bot3v3_s0 with --ball-features)": HERE / "bf3v3_s0",
         "bf3v3_s1 (likewise)": HERE / "bf3v3_s1",
         "bf3v3_s2 (likewise)": HERE / "bf3v3_s2",
+        "g995_3v3_s0 (bot3v3_s0 with --gamma 0.995)": HERE / "g995_3v3_s0",
+        "g995_3v3_s1 (likewise)": HERE / "g995_3v3_s1",
+        "g995_3v3_s2 (likewise)": HERE / "g995_3v3_s2",
+        "e64_3v3_s0 (bot3v3_s0 with --envs 64 --iterations 500)": HERE / "e64_3v3_s0",
+        "e64_3v3_s1 (likewise)": HERE / "e64_3v3_s1",
+        "e64_3v3_s2 (likewise)": HERE / "e64_3v3_s2",
         "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
