@@ -62,7 +62,7 @@ def main():
         h = hits[0]
         t, before, after = event_window("pass", h, env.dt)
         render_window(env, pathlib.Path(args.gif), t, before_s=before, after_s=after,
-                      title=f"pass: {pathlib.Path(args.checkpoint).name} (blue), seed {args.gif_seed}")
+                      title=f"pass: {'/'.join(pathlib.Path(args.checkpoint).parts[-2:])} (blue), seed {args.gif_seed}")
         print(f"wrote {args.gif}: {h}")
         return
     passes = dict.fromkeys(THRESHOLDS_M, 0)
