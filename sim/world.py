@@ -422,9 +422,13 @@ def step_worlds(worlds, n=1):
     for w, a, b in zip(worlds, b0, b0[1:]):
         w._setbuf.set_float_buf(rec[a:b])
         work.append((w, w._calls, len(w.robots) > 0 or w.ball_slope is not None, slice(a * row, b * row)))
-    # balls on a slope: (row in S, flat floor's lower and upper corners (2,) m, accel * dt m/s)
-    sloped = [(a + w._ball_row, w.ball_slope[0], w.ball_slope[1], w.ball_slope[2] * w.dt)
+    # balls on a slope, one row each: rows of S (k,), the flat floor's lower and upper corners (k, 2) m,
+    # accel * dt (k, 1) m/s
+    sloped = [(a + w._ball_row, *w.ball_slope[:2], w.ball_slope[2] * w.dt)
               for w, a in zip(worlds, b0) if w.ball_slope is not None]
+    if sloped:
+        ball_rows, flat_lo, flat_hi, dv = (np.array(c) for c in zip(*sloped))
+        dv = dv[:, None]
     S_bytes = memoryview(S).cast("B")
     for _ in range(int(n)):
         if len(robots) or sloped:
@@ -437,9 +441,9 @@ def step_worlds(worlds, n=1):
             rec[ctrl, 0] = c * vx - s * vy       # ... except the control bodies:
             rec[ctrl, 1] = s * vx + c * vy       # body-frame command -> world frame
             rec[ctrl, 2] = wz
-        for g, lo, hi, dv in sloped:             # ... and a ball off the flat floor: v += a dt towards it
-            p = S[g, 1:3]
-            rec[g, :2] += dv * ((p < lo).astype(np.float64) - (p > hi))
+        if sloped:                               # ... and a ball off the flat floor: v += a dt towards it
+            p = S[ball_rows, 1:3]
+            rec[ball_rows, :2] += dv * ((p < flat_lo).astype(np.float64) - (p > flat_hi))
         for w, calls, moving, span in work:
             if moving:
                 calls.set_velocities()

@@ -1,6 +1,7 @@
 """The yardstick against itself: the full-strength scripted bot as the learning team, 3 v 3.
 
-    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/bot_vs_bot.py [--matches 400] [--strength 1.0] [--field-edge wall|slope]
+    OPENBLAS_NUM_THREADS=1 python reports/soccer/probes/bot_vs_bot.py [--matches 400] [--strength 1.0]
+        [--field-edge wall|slope]
 
 How hard is "beat the bot in 70 % of matches"? A team exactly as good as the bot wins as often as it
 loses; this script measures how the matches of two such teams end. The learning team is a
@@ -19,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
 from multientity.evaluation import wilson_interval  # noqa: E402
+from sim.soccer import FIELD_EDGES  # noqa: E402
 from sim.soccer_bot import play_match  # noqa: E402
 
 
@@ -26,7 +28,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--matches", type=int, default=400)
     ap.add_argument("--strength", type=float, default=1.0, help="the opponents' bot strength (default 1)")
-    ap.add_argument("--field-edge", choices=("wall", "slope"), default="wall", help="the field's edge (default wall)")
+    ap.add_argument("--field-edge", choices=FIELD_EDGES, default="wall", help="the field's edge (default wall)")
     args = ap.parse_args()
     if args.matches < 1:
         raise SystemExit(f"--matches must be >= 1, got {args.matches}")
@@ -38,7 +40,8 @@ def main():
     lo, hi = wilson_interval(counts["win"], args.matches)
     decided = counts["win"] + counts["loss"]
     print(f"full-strength bot (learning team) v bot at strength {args.strength:g}, 3 v 3, {args.matches} matches "
-          f"(seeds 0..{args.matches - 1}{', field edge slope' if args.field_edge == 'slope' else ''}): wins {counts['win']}, draws {counts['draw']}, losses {counts['loss']}; "
+          f"(seeds 0..{args.matches - 1}{', field edge slope' if args.field_edge == 'slope' else ''}): "
+          f"wins {counts['win']}, draws {counts['draw']}, losses {counts['loss']}; "
           f"win rate {counts['win'] / args.matches:.1%} [{lo:.1%}, {hi:.1%}]"
           + (f"; of the {decided} decided: {counts['win'] / decided:.1%}" if decided else ""))
 

@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
 from rl import load_policy  # noqa: E402
-from sim.soccer import FIELD_HALF  # noqa: E402
+from sim.soccer import FIELD_EDGES, FIELD_HALF  # noqa: E402
 from sim.soccer_bot import SoccerBot  # noqa: E402
 
 SEED0 = 10000
@@ -77,8 +77,9 @@ def contact_sheet(env, path, frames=12, columns=4):
 
 
 def play(team, seed, edge, record=False):
-    """One match; returns outcome, ball positions (T, 2) m, team and opponent ball contacts (T,) bool, the
-    team's idle share, the attacked goal (2,) m and dt s."""
+    """One match; returns the finished env (``record``: it can render the match) and a dict: ``ball (T, 2)``
+    m (world frame, after each decision), ``mine (T,)`` / ``theirs (T,)`` bool (a robot of the team / of
+    the bot touched the ball), ``idle`` the team's share of robot-decisions below IDLE_MPS."""
     env = sim.make("soccer", n_robots=3, n_opponents=3, opponent="bot", seed=seed, record=record,
                    field_edge=edge)
     obs = env.reset(seed=seed)
@@ -94,10 +95,8 @@ def play(team, seed, edge, record=False):
         mine.append(bool(touch[:A].any()))
         theirs.append(bool(touch[A:].any()))
         idle.append(np.hypot(*env.world.robot_vel[:A].T) < IDLE_MPS)
-    if record:
-        return env
-    return (env.outcome, np.array(ball), np.array(mine), np.array(theirs), float(np.mean(idle)),
-            env.world_state()["attack_goal"], env.dt)
+    return env, {"ball": np.array(ball), "mine": np.array(mine), "theirs": np.array(theirs),
+                 "idle": float(np.mean(idle))}
 
 
 def main():
@@ -105,7 +104,7 @@ def main():
     ap.add_argument("team", help="a soccer checkpoint, or bot")
     ap.add_argument("--matches", type=int, default=100)
     ap.add_argument("--stuck-s", type=float, default=10.0, help="a draw's spell this long counts as stuck")
-    ap.add_argument("--field-edge", choices=("wall", "slope"), default="wall", help="the field's edge (default wall)")
+    ap.add_argument("--field-edge", choices=FIELD_EDGES, default="wall", help="the field's edge (default wall)")
     ap.add_argument("--sheet-seed", type=int, default=None, help="draw this match seed instead")
     ap.add_argument("--sheet", default=None, help="where --sheet-seed's picture goes (.png)")
     args = ap.parse_args()
@@ -115,17 +114,18 @@ def main():
         raise SystemExit("--sheet-seed and --sheet go together")
     team = SoccerBot() if args.team == "bot" else load_policy(args.team)
     if args.sheet is not None:
-        env = play(team, args.sheet_seed, args.field_edge, record=True)
+        env, _ = play(team, args.sheet_seed, args.field_edge, record=True)
         contact_sheet(env, args.sheet)
         print(f"match seed {args.sheet_seed}: {env.outcome}; 12 frames in {args.sheet}")
         return
     rows = []
     for k in range(args.matches):
-        outcome, ball, mine, theirs, idle, attack, dt = play(team, SEED0 + k, args.field_edge)
+        env, m = play(team, SEED0 + k, args.field_edge)
+        outcome, ball, idle = env.outcome, m["ball"], m["idle"]
         t0, t1 = longest_spell(ball)
-        place, half = where(ball[t0:t1 + 1].mean(axis=0), attack)
-        row = {"seed": SEED0 + k, "outcome": outcome, "spell_s": (t1 - t0) * dt, "place": place, "half": half,
-               "team_touch": mine[t0:t1 + 1].mean(), "opp_touch": theirs[t0:t1 + 1].mean(),
+        place, half = where(ball[t0:t1 + 1].mean(axis=0), env.attack_goal)
+        row = {"seed": SEED0 + k, "outcome": outcome, "spell_s": (t1 - t0) * env.dt, "place": place, "half": half,
+               "team_touch": m["mine"][t0:t1 + 1].mean(), "opp_touch": m["theirs"][t0:t1 + 1].mean(),
                "end_in_spell": t1 == len(ball) - 1, "idle": idle}
         rows.append(row)
         print(f"{row['seed']} {outcome:4s} longest still spell {row['spell_s']:5.1f} s"

@@ -20,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 
 from multientity.cmd_reproduce_soccer import play, tally  # noqa: E402
 from rl import load_policy  # noqa: E402
+from sim.soccer import FIELD_EDGES  # noqa: E402
 
 
 def main():
@@ -28,7 +29,7 @@ def main():
     ap.add_argument("--matches", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0, help="seed of the matches' VecEnv (reproduce soccer's default: 0)")
     ap.add_argument("--sampled", action="store_true", help="sample the team's actions (training's rule), not the Beta mean")
-    ap.add_argument("--field-edge", choices=("wall", "slope"), default=None,
+    ap.add_argument("--field-edge", choices=FIELD_EDGES, default=None,
                     help="the field's edge (default: the one each policy was trained on)")
     args = ap.parse_args()
     rule = "actions sampled from the Beta (generator seed = VecEnv seed)" if args.sampled else "Beta mean"
