@@ -449,7 +449,8 @@ class SoccerEnv:
         R, O = self.n_agents, self.n_opponents
         colours = [SOCCER_TEAMS[0]] * R + [SOCCER_TEAMS[1]] * O
         goals, gcol = np.stack([self.defend_goal, self.attack_goal]), SOCCER_TEAMS
-        title = title or f"soccer {R} v {O}" + (f": {self.outcome}" if self.outcome else "")
+        title = title or (f"soccer {R} v {O}" + (", light grey: the ball's slope" if self.field_edge == "slope" else "")
+                          + (f": {self.outcome}" if self.outcome else ""))
         m = SLOPE_RUN + 0.5 if self.field_edge == "slope" else 1.0       # m of margin around the field
         extent = (-FIELD_HALF[0] - m, -FIELD_HALF[1] - m, FIELD_HALF[0] + m, FIELD_HALF[1] + m)
         if path is not None:
