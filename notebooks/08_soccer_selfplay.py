@@ -218,11 +218,13 @@ print("pool after", iterations, "iterations:", [(e["id"], e["iteration"]) for e 
 # %% [markdown]
 # ## 5. The shipped policies
 #
-# `checkpoints/soccer_gee.npz` was trained against robots that stand still,
-# observing teammates and opponents; `checkpoints/soccer_unaware.npz` with the
-# same budget, observing neither (the categories stay, empty). Neither uses
-# self-play: no self-play recipe measured did better across seeds
-# (docs/soccer.md, "Results of the shipped runs"). One match of the
+# `checkpoints/soccer_gee.npz` was trained in three stages, observing
+# teammates and opponents: against robots that stand still, then twice
+# against the scripted bot with 64 matches per rollout;
+# `checkpoints/soccer_unaware.npz` with the same commands, observing neither
+# (the categories stay, empty). Neither uses self-play: no self-play recipe
+# measured did better across seeds (docs/soccer.md, "Results of the shipped
+# runs"). One match of the
 # aware policy against the scripted bot, then the study's numbers from
 # `reports/soccer/results.json` (regenerate with `multientity reproduce soccer`).
 

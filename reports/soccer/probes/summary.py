@@ -62,6 +62,14 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "e64_3v3_s2 (likewise)": HERE / "e64_3v3_s2",
         "e64_3v3_unaware_s1 (bot3v3_unaware_s1's start and command with --envs 64 --iterations 500)":
             HERE / "e64_3v3_unaware_s1",
+        "e64_3v3_unaware_s0 (likewise, from the shipped still-only unaware policy)": HERE / "e64_3v3_unaware_s0",
+        "e64_3v3_unaware_s2 (likewise, from still_only_unaware_s2)": HERE / "e64_3v3_unaware_s2",
+        "e64b_3v3_s0 (e64_3v3_s0's command again, from its final policy)": HERE / "e64b_3v3_s0",
+        "e64b_3v3_s1 (likewise)": HERE / "e64b_3v3_s1",
+        "e64b_3v3_s2 (likewise)": HERE / "e64b_3v3_s2",
+        "e64b_3v3_unaware_s0 (e64_3v3_unaware_s0's command again, from its final policy)": HERE / "e64b_3v3_unaware_s0",
+        "e64b_3v3_unaware_s1 (likewise)": HERE / "e64b_3v3_unaware_s1",
+        "e64b_3v3_unaware_s2 (likewise)": HERE / "e64b_3v3_unaware_s2",
         "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
