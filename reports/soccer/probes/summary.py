@@ -8,7 +8,8 @@ the last join on, when its window holds enough matches), and every 200 iteration
 (against the mixed-in bot, weakened or not, and against still robots; ``mix_*`` columns, over the last 200 such matches)
 with the policy's entropy (nats).
 Runs against a fixed opponent (``--opponent bot``): their training win rate and entropy every 200 iterations,
-the win rate at iteration 30, its lowest from iteration 100 on, and its mean over the last 100 iterations.
+the win rate at iteration 30, its highest from there on, its lowest from iteration 100 on, and its mean over the
+last 100 iterations.
 A ``*_stopped`` run's label ends with the iteration it was stopped at (its last row).
 With the bot curriculum, the iterations at which it raised the strength; each run's validation against
 the full-strength bot. The previously shipped unaware run (reports/soccer/previous_selfplay/unaware) is printed beside them.
@@ -62,7 +63,7 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "e64_3v3_s2 (likewise)": HERE / "e64_3v3_s2",
         "e64_3v3_unaware_s1 (bot3v3_unaware_s1's start and command with --envs 64 --iterations 500)":
             HERE / "e64_3v3_unaware_s1",
-        "e64_3v3_unaware_s0 (likewise, from the shipped still-only unaware policy)": HERE / "e64_3v3_unaware_s0",
+        "e64_3v3_unaware_s0 (likewise, from previous_still_only/soccer_unaware.npz)": HERE / "e64_3v3_unaware_s0",
         "e64_3v3_unaware_s2 (likewise, from still_only_unaware_s2)": HERE / "e64_3v3_unaware_s2",
         "e64b_3v3_s0 (e64_3v3_s0's command again, from its final policy)": HERE / "e64b_3v3_s0",
         "e64b_3v3_s1 (likewise)": HERE / "e64b_3v3_s1",
@@ -96,8 +97,10 @@ for name, folder in RUNS.items():
         # the window holds 100 episodes; at about 3 episodes per iteration it first fills near iteration 30
         late = [(num(r["success_rate"]), r["iteration"]) for r in rows[99:] if not math.isnan(num(r["success_rate"]))]
         low = min(late) if late else (math.nan, "-")
+        high = max(num(r["success_rate"]) for r in rows[29:]) if len(rows) > 29 else math.nan
         tail = [num(r["success_rate"]) for r in rows[-100:] if not math.isnan(num(r["success_rate"]))]
-        print(f"  training win rate at iteration 30: {num(rows[29]['success_rate']):.0%}; lowest from iteration 100 "
+        print(f"  training win rate at iteration 30: {num(rows[29]['success_rate']):.0%}; highest from there on: "
+              f"{high:.0%}; lowest from iteration 100 "
               f"on: {low[0]:.0%} (iteration {low[1]}); mean over the last 100 iterations: {sum(tail) / len(tail):.0%}")
         print_validation(folder)
         continue
