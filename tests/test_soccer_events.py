@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import sim
 from multientity import soccer_events as se
 
 
@@ -109,3 +110,29 @@ def test_event_window_spans_a_pass_from_before_its_release_and_the_rest_3_s_eith
     assert t == 25 and before == pytest.approx(2.5) and after == 2.0
     assert se.event_window("rebound", {"t_touch": 7, "by": 0, "off": 3, "cos": -1.0}, 0.1) == (7, 3.0, 3.0)
     assert se.event_window("collision", {"robots": (0, 1), "t": 40}, 0.1) == (40, 3.0, 3.0)
+
+
+def test_a_constructed_kick_to_a_teammate_is_found_as_a_pass():
+    # robot 0 drives the ball +x at 2 m/s for 1 s and stops; robot 1 stands 4 m down the line facing it.
+    # record_from plays the match reset_to built, and find_passes sees the ball go from 0 to 1.
+    class Kick:
+        t = 0
+
+        def act(self, obs, deterministic=True, rng=None):
+            a = np.zeros((len(obs["local"]), 3))
+            self.t += 1
+            a[0, 0] = 2.0 if self.t <= 10 else 0.0
+            return a
+    env = sim.make("soccer", n_robots=2, n_opponents=0, opponent="still", time_limit_s=6.0, record=True)
+    obs = env.reset_to([[-1.2, 0.0], [4.0, 0.0]], [0.0, np.pi], np.zeros((0, 2)), np.zeros(0), [-0.5, 0.0],
+                       defend_side="left")
+    tr = se.record_from(env, obs, Kick())
+    assert len(tr["touch"]) == env.steps == 60 and env.outcome == "draw"
+    (p,) = se.find_passes(tr)
+    assert (p["from"], p["to"]) == (0, 1) and p["t_receive"] > p["t_release"] and p["travel_m"] > 1.5
+    assert se.find_passes(tr, max_gap_s=0.5) == []         # received 1.2 s after the release
+    obs = env.reset_to([[-1.2, 0.0], [4.0, 0.0]], [0.0, np.pi], np.zeros((0, 2)), np.zeros(0), [-0.5, 0.0],
+                       defend_side="left")
+    short = se.record_from(env, obs, Kick(), max_decisions=15)
+    assert len(short["touch"]) == env.steps == 15 and short["outcome"] is None and not env.done
+    assert np.array_equal(short["touch"], tr["touch"][:15])

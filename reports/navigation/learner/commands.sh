@@ -374,3 +374,34 @@ R15D=reports/navigation/learner/round15
 python $R15D/comm_radius.py checkpoints/centroid_gee.npz reports/navigation/learner/round13/centroid_ramp_s{1,2}/policy.npz \
   reports/navigation/learner/round14/centroid_ramp_s{3,4}/policy.npz > $R15D/comm_radius.txt
 
+
+# ---- round 16 (session 22): rollouts four times larger (64 envs x 64 steps) for navigation, GEE and concatenation ----
+# The shipped two-stage recipe with --envs 64 and a quarter of the iterations (the same agent-steps: stage 1
+# 500 iterations ~ 5 M agent-steps, stage 2 75 iterations), validation every 25 iterations (the same agent-steps
+# apart as every 100 at 16 envs). Six runs side by side on the 2 cores (runs/s22/).
+R16D=reports/navigation/learner/round16
+R16="multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 25 --iterations 500 --envs 64 --schedule linear --learning-rate 3e-4 --curriculum-replay --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
+for enc in gee concat; do for s in 0 1 2; do
+  $R16 --encoder $enc --seed $s --out runs/s22/e64_${enc}_s$s > runs/s22/e64_${enc}_s$s.log 2>&1 &
+done; done; wait
+# (the three concatenation runs were stopped with SIGTERM at stage-1 iteration ~260 of 500, 0 % at every snapshot,
+#  to free the cores; each stage1/checkpoint.npz resumes with `multientity train navigation --resume --out runs/s22/e64_concat_sN`)
+# the centroid, round 13 (e)'s recipe (shipped) with --envs 64 and a quarter of the iterations (the same agent-steps),
+# three seeds, started beside the six navigation runs at a lower priority (nice 10)
+C16="multientity train centroid --encoder gee --iterations 250 --envs 64 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --time-limit 15 --collision-margin 0.4 --collision-shape ramp"
+for s in 0 1 2; do $C16 --seed $s --out runs/s22/c64_ramp_s$s > runs/s22/c64_ramp_s$s.log 2>&1 & done; wait
+for s in 0 1 2; do
+  multientity compare-mpc --checkpoint runs/s22/c64_ramp_s$s/policy.npz --scaling --no-gif --out runs/s22/cmp_c64_ramp_s$s & done; wait
+# (each GEE run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R16D/e64_gee_sN/;
+#  the concatenation runs' stage-1 logs to $R16D/e64_concat_sN/stage1/, with learning curves drawn by rl.plotting.plot_learning_curves)
+R10D=reports/navigation/learner/round10; R7D=reports/navigation/learner/round7
+multientity compare-runs "round 5 recipe (stage 1 of the shipped one), 16 envs, one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" \
+  "64 envs, both stages (round 16)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" --every-minutes 5 --out $R16D/recipes_success_rate.md
+multientity compare-runs "concatenation, 16 envs (rounds 6-7)=reports/navigation/learner/round6/concat_s0,$R7D/concat_s1,$R7D/concat_s2" \
+  "concatenation, 64 envs, stopped at ~2.6 M agent-steps (round 16)=$R16D/e64_concat_s0/stage1,$R16D/e64_concat_s1/stage1,$R16D/e64_concat_s2/stage1" \
+  --out $R16D/concat_success_rate.md
+python reports/navigation/learner/round10/finals.py \
+  "64 envs: stage 1 (500 its)=$R16D/e64_gee_s0/stage1,$R16D/e64_gee_s1/stage1,$R16D/e64_gee_s2/stage1" \
+  "64 envs: + stage 2 (75 its)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" > $R16D/finals.md
+python reports/navigation/evaluate_seeds.py $R16D/e64_gee_s0 $R16D/e64_gee_s1 $R16D/e64_gee_s2 --mean-only \
+  --settings "zero-shot 6 robots,zero-shot 8 robots" > $R16D/zero_shot.md
