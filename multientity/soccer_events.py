@@ -40,22 +40,25 @@ def record_from(env, obs, policy, max_decisions=None):
     """Play the started match ``env`` (its first observation ``obs``: from ``reset`` or ``reset_to``) to
     its end with ``policy`` (Beta-mean actions) and return the trace the detectors read: ``touch (T, A + O)
     bool`` (robot-ball contacts of each decision, the learning team's A robots first), ``ball_pos (T, 2)``
-    m and ``ball_vel (T, 2)`` m/s (world frame, after each decision), ``team_contact (T, A, A) bool``
+    m and ``ball_vel (T, 2)`` m/s, ``team_pos (T, A, 2)`` m (the learning team's robots; all world
+    frame, after each decision), ``team_contact (T, A, A) bool``
     (learning-team robots touching each other), ``n_team`` A, ``dt`` s and ``outcome``. Make ``env``
     with ``record=True`` to render windows of the match afterwards. ``max_decisions`` (None: to the
     match's end): stop after that many decisions (``outcome`` is then None if the match goes on).
     """
     A = env.n_agents
-    touch, ball_pos, ball_vel, team_contact = [], [], [], []
+    touch, ball_pos, ball_vel, team_pos, team_contact = [], [], [], [], []
     while not env.done and (max_decisions is None or len(touch) < max_decisions):
         obs = env.step(policy.act(obs, deterministic=True))[0]
         w = env.world
         touch.append(w.contact_robot_ball.copy())
         ball_pos.append(w.ball_pos.copy())
         ball_vel.append(w.ball_vel.copy())
+        team_pos.append(w.robot_pos[:A].copy())
         team_contact.append(w.contact_robot_robot[:A, :A].copy())
     return {"touch": np.array(touch), "ball_pos": np.array(ball_pos), "ball_vel": np.array(ball_vel),
-            "team_contact": np.array(team_contact), "n_team": A, "dt": env.dt, "outcome": env.outcome}
+            "team_pos": np.array(team_pos), "team_contact": np.array(team_contact), "n_team": A, "dt": env.dt,
+            "outcome": env.outcome}
 
 
 def touch_runs(touch):

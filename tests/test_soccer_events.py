@@ -95,6 +95,7 @@ def test_a_recorded_match_has_consistent_arrays_and_renders_a_window(tmp_path):
     T = len(tr["touch"])
     assert T == env.steps and tr["touch"].shape == (T, 3) and tr["team_contact"].shape == (T, 2, 2)
     assert tr["ball_pos"].shape == tr["ball_vel"].shape == (T, 2) and tr["outcome"] == env.outcome
+    assert tr["team_pos"].shape == (T, 2, 2) and np.array_equal(tr["team_pos"][-1], env.world.robot_pos[:2])
     path = se.render_window(env, tmp_path / "w.gif", t_centre=T // 2, before_s=0.5, after_s=0.5)
     assert path.stat().st_size > 0
     from PIL import Image

@@ -22,7 +22,9 @@ policy it prints how many drills had a pass (``find_passes``: the next team robo
 ball after robot i lets go is a teammate j, the ball rolled >= 1.5 m, received within 3 s),
 how many of them went from the carrier to the free teammate, how many drills ended with a goal
 for the team (and which robot last touched the ball before it) and how many robots of the team
-touched the ball at all; then, per policy, each drill's end (``W`` a goal for the team, ``L`` one
+touched the ball at all, and where the free teammate went: its median distance (m) to the attacked
+goal at the start, after 3 s and at the end, and in how many drills it ended farther from that goal
+than it started; then, per policy, each drill's end (``W`` a goal for the team, ``L`` one
 against it, ``.`` neither within ``--seconds``). ``--opponent bot``: the scripted opponent plays the wall's robots
 instead of leaving them standing. ``--gif OUT.gif``: draw the first policy's first drill with a
 pass (1 s before the release to 2 s after the reception), or, if none, its drill 0 from the
@@ -98,13 +100,14 @@ def main():
           f"{args.opponent}; a pass = next team touch by a teammate, ball rolled >= 1.5 m, within {MAX_GAP_S:g} s")
     print()
     print("| policy | drills with a pass | carrier to free teammate | goals for the team (last touch: carrier / "
-          "free / back) | goals against | team robots touching the ball: 1 / 2 / 3 |")
-    print("|---|---|---|---|---|---|")
+          "free / back) | goals against | team robots touching the ball: 1 / 2 / 3 | free teammate to the "
+          "attacked goal: start / 3 s / end (median m); drills it ended farther |")
+    print("|---|---|---|---|---|---|---|")
     gif_done, ends = args.gif is None, []
     for ck in args.checkpoints:
         policy = load_policy(ck)
         with_pass = carrier_to_free = against = 0
-        scorers, touching, end = [0, 0, 0], [0, 0, 0, 0], ""
+        scorers, touching, end, free_dist = [0, 0, 0], [0, 0, 0, 0], "", []
         first = None
         for k in range(args.drills):
             env, trace = play_drill(policy, k, args.opponent, args.seconds)
@@ -118,8 +121,13 @@ def main():
             against += trace["outcome"] == "loss"
             end += {"win": "W", "loss": "L"}.get(trace["outcome"], ".")
             touching[int(trace["touch"][:, :3].any(axis=0).sum())] += 1
+            to_goal = np.linalg.norm(trace["team_pos"][:, 1] - env.attack_goal, axis=1)      # (T,) m
+            start = np.linalg.norm(drill_start(k)[0][1] - env.attack_goal)
+            free_dist.append((start, to_goal[min(len(to_goal), int(round(3.0 / env.dt))) - 1], to_goal[-1]))
         print(f"| `{ck}` | {with_pass} | {carrier_to_free} | {sum(scorers)} ({scorers[0]} / {scorers[1]} / "
-              f"{scorers[2]}) | {against} | {touching[1]} / {touching[2]} / {touching[3]} (none: {touching[0]}) |")
+              f"{scorers[2]}) | {against} | {touching[1]} / {touching[2]} / {touching[3]} (none: {touching[0]}) | "
+              + " / ".join(f"{x:.1f}" for x in np.median(free_dist, axis=0))
+              + f"; {sum(e > s0 for s0, _, e in free_dist)} of {args.drills} |")
         ends.append(f"`{ck}`: {end}")
         if not gif_done:
             k = args.gif_drill if args.gif_drill is not None else first[0] if first else 0
