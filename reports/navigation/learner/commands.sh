@@ -405,3 +405,5 @@ python reports/navigation/learner/round10/finals.py \
   "64 envs: + stage 2 (75 its)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" > $R16D/finals.md
 python reports/navigation/evaluate_seeds.py $R16D/e64_gee_s0 $R16D/e64_gee_s1 $R16D/e64_gee_s2 --mean-only \
   --settings "zero-shot 6 robots,zero-shot 8 robots" > $R16D/zero_shot.md
+# (each centroid run's logs, policy.npz and compare_mpc.md (= cmp_c64_ramp_sN/centroid.md) copied to $R16D/centroid_c64_sN/)
+python $R16D/centroid_recipes.py > $R16D/centroid_recipes.md
