@@ -407,3 +407,19 @@ python reports/navigation/evaluate_seeds.py $R16D/e64_gee_s0 $R16D/e64_gee_s1 $R
   --settings "zero-shot 6 robots,zero-shot 8 robots" > $R16D/zero_shot.md
 # (each centroid run's logs, policy.npz and compare_mpc.md (= cmp_c64_ramp_sN/centroid.md) copied to $R16D/centroid_c64_sN/)
 python $R16D/centroid_recipes.py > $R16D/centroid_recipes.md
+# (b) 64 envs with 16 minibatches per epoch (the 16-env recipe's minibatch size and gradient steps per agent-step),
+#     seeds 0 and 1 side by side, one core each, nothing else running
+for s in 0 1; do
+  $R16 --encoder gee --num-mini-batches 16 --seed $s --out runs/s22/e64mb16_gee_s$s > runs/s22/e64mb16_gee_s$s.log 2>&1 &
+done; wait
+# (logs and both stages' policy.npz copied to $R16D/e64mb16_gee_sN/ as above)
+python reports/navigation/learner/round10/finals.py \
+  "64 envs, 16 minibatches: stage 1 (500 its)=$R16D/e64mb16_gee_s0/stage1,$R16D/e64mb16_gee_s1/stage1" \
+  "64 envs, 16 minibatches: + stage 2 (75 its)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1" > $R16D/finals_mb16.md
+python reports/navigation/evaluate_seeds.py $R16D/e64mb16_gee_s0 $R16D/e64mb16_gee_s1 --mean-only \
+  --settings "zero-shot 6 robots,zero-shot 8 robots" > $R16D/zero_shot_mb16.md
+# the validation table again, with (b):
+multientity compare-runs "round 5 recipe (stage 1 of the shipped one), 16 envs, one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" \
+  "64 envs, both stages (round 16)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" \
+  "64 envs, 16 minibatches, both stages, one core per run (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1" \
+  --every-minutes 5 --out $R16D/recipes_success_rate.md

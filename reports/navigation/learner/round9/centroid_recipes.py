@@ -28,11 +28,14 @@ def training(path):
         return {int(r["iteration"]): 100 * float(r["success_rate"]) for r in csv.DictReader(f) if r["success_rate"]}
 
 
-def main(recipes=RECIPES):
+def main(recipes=RECIPES, title="Centroid recipes, 3 seeds each", at_fifths=False, seeds="the three seeds"):
+    """Print the table. ``at_fifths``: training success at each fifth of every run (runs of different
+    lengths side by side) instead of at iterations 200, 400, ..., 1,000."""
     cols = list(range(200, 1001, 200))
-    print("Centroid recipes, 3 seeds each, final checkpoints (Beta mean); written by `centroid_recipes.py`.\n")
+    print(f"{title}, final checkpoints (Beta mean); written by `centroid_recipes.py`.\n")
+    when = "at each fifth of the run" if at_fifths else "at it " + " / ".join(map(str, cols))
     print("| recipe | seed | 4 robots: success | tracking (m) | min distance (m) | 10 robots (unseen): success | "
-          "tracking (m) | min distance (m) | training success at it " + " / ".join(map(str, cols)) + " (%) |")
+          f"tracking (m) | min distance (m) | training success {when} (%) |")
     print("|---|---|---|---|---|---|---|---|---|")
     spread = []
     for label, folders in recipes:
@@ -45,10 +48,11 @@ def main(recipes=RECIPES):
                 ok[R].append(s)
                 cells += [f"{s}/{n}", f"{err:.4f} ± {sd:.4f}", f"{dmin:.3f}"]
             tr = training(folder / "progress.csv")
-            cells.append(" / ".join(f"{tr[c]:.0f}" for c in cols))
+            at = [max(tr) * q // 5 for q in range(1, 6)] if at_fifths else cols
+            cells.append(" / ".join(f"{tr[c]:.0f}" for c in at))
             print(f"| {label} | {k} (`{folder.parent.name}/{folder.name}`) | " + " | ".join(cells) + " |")
         spread.append((label, ok))
-    print("\nSuccesses out of 10, min / median / max over the three seeds:\n")
+    print(f"\nSuccesses out of 10, min / median / max over {seeds}:\n")
     for label, ok in spread:
         print(f"- {label}: " + "; ".join(f"{R} robots {min(v)} / {statistics.median(v):g} / {max(v)}"
                                          for R, v in ok.items()))
