@@ -107,7 +107,7 @@ def main():
     for ck in args.checkpoints:
         policy = load_policy(ck)
         with_pass = carrier_to_free = against = 0
-        scorers, touching, end, free_dist = [0, 0, 0], [0, 0, 0, 0], "", []
+        scorers, touching, end, free_dist = [0, 0, 0, 0], [0, 0, 0, 0], "", []     # scorers[3]: nobody
         first = None
         for k in range(args.drills):
             env, trace = play_drill(policy, k, args.opponent, args.seconds)
@@ -116,16 +116,18 @@ def main():
             carrier_to_free += any(p["from"] == 0 and p["to"] == 1 for p in passes)
             if passes and first is None:
                 first = (k, passes[0])
-            if trace["outcome"] == "win":
-                scorers[last_team_toucher(trace)] += 1
+            if trace["outcome"] == "win":            # a goal the team never touched counts as nobody's
+                who = last_team_toucher(trace)
+                scorers[3 if who is None else who] += 1
             against += trace["outcome"] == "loss"
             end += {"win": "W", "loss": "L"}.get(trace["outcome"], ".")
             touching[int(trace["touch"][:, :3].any(axis=0).sum())] += 1
             to_goal = np.linalg.norm(trace["team_pos"][:, 1] - env.attack_goal, axis=1)      # (T,) m
             start = np.linalg.norm(drill_start(k)[0][1] - env.attack_goal)
             free_dist.append((start, to_goal[min(len(to_goal), int(round(3.0 / env.dt))) - 1], to_goal[-1]))
+        nobody = f"; nobody: {scorers[3]}" if scorers[3] else ""
         print(f"| `{ck}` | {with_pass} | {carrier_to_free} | {sum(scorers)} ({scorers[0]} / {scorers[1]} / "
-              f"{scorers[2]}) | {against} | {touching[1]} / {touching[2]} / {touching[3]} (none: {touching[0]}) | "
+              f"{scorers[2]}{nobody}) | {against} | {touching[1]} / {touching[2]} / {touching[3]} (none: {touching[0]}) | "
               + " / ".join(f"{x:.1f}" for x in np.median(free_dist, axis=0))
               + f"; {sum(e > s0 for s0, _, e in free_dist)} of {args.drills} |")
         ends.append(f"`{ck}`: {end}")
