@@ -423,3 +423,5 @@ multientity compare-runs "round 5 recipe (stage 1 of the shipped one), 16 envs, 
   "64 envs, both stages (round 16)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" \
   "64 envs, 16 minibatches, both stages, one core per run (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1" \
   --every-minutes 5 --out $R16D/recipes_success_rate.md
+# seed 2 of (b), started at the end of session 22 (its stage-1 logs up to iteration ~260 copied to $R16D/e64mb16_gee_s2_partial/):
+$R16 --encoder gee --num-mini-batches 16 --seed 2 --out runs/s22/e64mb16_gee_s2 > runs/s22/e64mb16_gee_s2.log 2>&1
