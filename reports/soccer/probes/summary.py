@@ -97,7 +97,8 @@ for name, folder in RUNS.items():
         # the window holds 100 episodes; at about 3 episodes per iteration it first fills near iteration 30
         late = [(num(r["success_rate"]), r["iteration"]) for r in rows[99:] if not math.isnan(num(r["success_rate"]))]
         low = min(late) if late else (math.nan, "-")
-        high = max(num(r["success_rate"]) for r in rows[29:]) if len(rows) > 29 else math.nan
+        later = [num(r["success_rate"]) for r in rows[29:] if not math.isnan(num(r["success_rate"]))]
+        high = max(later) if later else math.nan
         tail = [num(r["success_rate"]) for r in rows[-100:] if not math.isnan(num(r["success_rate"]))]
         print(f"  training win rate at iteration 30: {num(rows[29]['success_rate']):.0%}; highest from there on: "
               f"{high:.0%}; lowest from iteration 100 "
