@@ -423,5 +423,32 @@ multientity compare-runs "round 5 recipe (stage 1 of the shipped one), 16 envs, 
   "64 envs, both stages (round 16)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" \
   "64 envs, 16 minibatches, both stages, one core per run (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1" \
   --every-minutes 5 --out $R16D/recipes_success_rate.md
-# seed 2 of (b), started at the end of session 22 (its stage-1 logs up to iteration ~260 copied to $R16D/e64mb16_gee_s2_partial/):
+# seed 2 of (b), started at the end of session 22 (its partial stage-1 logs, committed then, were replaced by the finished run):
 $R16 --encoder gee --num-mini-batches 16 --seed 2 --out runs/s22/e64mb16_gee_s2 > runs/s22/e64mb16_gee_s2.log 2>&1
+# (session 23) the session ended during its stage 2, which had no checkpoint yet; --resume runs stage 2 afresh
+#  from stage 1's final policy (train.log = both logs):
+multientity train navigation --out runs/s22/e64mb16_gee_s2 --resume > runs/s22/e64mb16_gee_s2_resume.log 2>&1
+# (logs and both stages' policy.npz copied to $R16D/e64mb16_gee_s2/; the tables above rerun with all three seeds:)
+multientity compare-runs "round 5 recipe (stage 1 of the shipped one), 16 envs, one core per run=$R10D/t90_s0,$R10D/t90_s1,$R10D/t90_s2" \
+  "64 envs, both stages (round 16)=$R16D/e64_gee_s0,$R16D/e64_gee_s1,$R16D/e64_gee_s2" \
+  "64 envs, 16 minibatches, both stages, one core per run (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" \
+  --every-minutes 5 --out $R16D/recipes_success_rate.md
+python reports/navigation/learner/round10/finals.py \
+  "64 envs, 16 minibatches: stage 1 (500 its)=$R16D/e64mb16_gee_s0/stage1,$R16D/e64mb16_gee_s1/stage1,$R16D/e64mb16_gee_s2/stage1" \
+  "64 envs, 16 minibatches: + stage 2 (75 its)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" > $R16D/finals_mb16.md
+python reports/navigation/evaluate_seeds.py $R16D/e64mb16_gee_s0 $R16D/e64mb16_gee_s1 $R16D/e64mb16_gee_s2 --mean-only \
+  --settings "zero-shot 6 robots,zero-shot 8 robots" > $R16D/zero_shot_mb16.md
+for s in 0 1 2; do python reports/navigation/learner/round10/demo_failures.py $R16D/e64mb16_gee_s$s/policy.npz; done > $R16D/demo_failures_mb16.txt
+multientity render $R16D/e64mb16_gee_s0/policy.npz --terrain open --robots 3 --goals 5 --seed 1 --out runs/s23/demo_fail_s0_ep1.gif
+# (demo_failure_s0_episode1.png: nine evenly spaced frames of that GIF, at half size)
+
+# ---- part 17 (session 23, runs in runs/s23/): round 16 (b)'s stage 2 twice as long; concatenation with four times the budget
+R17D=reports/navigation/learner/round17
+for s in 0 1 2; do
+  multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+    --envs 64 --schedule linear --curriculum-replay --num-mini-batches 16 --validate-every 25 \
+    --reward-form potential --gamma 0.995 --learning-rate 1e-4 --iterations 150 --seed $s \
+    --init-policy $R16D/e64mb16_gee_s$s/stage1/policy.npz --out runs/s23/s2long_mb16_s$s > runs/s23/s2long_mb16_s$s.log 2>&1
+done
+$R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --seed 0 \
+  --out runs/s23/e64mb16_concat_long_s0 > runs/s23/e64mb16_concat_long_s0.log 2>&1
