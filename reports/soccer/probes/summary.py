@@ -71,6 +71,8 @@ RUNS = {"mix_aware_s0": HERE / "mix_aware_s0", "mix_unaware_s0": HERE / "mix_una
         "e64b_3v3_unaware_s0 (e64_3v3_unaware_s0's command again, from its final policy)": HERE / "e64b_3v3_unaware_s0",
         "e64b_3v3_unaware_s1 (likewise)": HERE / "e64b_3v3_unaware_s1",
         "e64b_3v3_unaware_s2 (likewise)": HERE / "e64b_3v3_unaware_s2",
+        "e64b_mix_3v3_s2 (e64b_3v3_s2's command and start with --opponent self-play --mix-bot 0.8 --mix-still 0.2)":
+            HERE / "e64b_mix_3v3_s2",
         "previous shipped unaware (self-play)": HERE.parent / "previous_selfplay" / "unaware"}
 
 
