@@ -452,3 +452,9 @@ for s in 0 1 2; do
 done
 $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --seed 0 \
   --out runs/s23/e64mb16_concat_long_s0 > runs/s23/e64mb16_concat_long_s0.log 2>&1
+# the centroid with (b)'s batch shape (64 envs, 16 minibatches), seed 0 only (seeds 1 and 2 were not run: no cores)
+C17="multientity train centroid --encoder gee --iterations 250 --envs 64 --num-mini-batches 16 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --time-limit 15 --collision-margin 0.4 --collision-shape ramp"
+$C17 --seed 0 --out runs/s23/c64mb16_ramp_s0 > runs/s23/c64mb16_ramp_s0.log 2>&1
+multientity compare-mpc --checkpoint runs/s23/c64mb16_ramp_s0/policy.npz --scaling --no-gif --out runs/s23/cmp_c64mb16_ramp_s0
+# (logs, policy.npz and compare_mpc.md (= cmp_c64mb16_ramp_s0/centroid.md) copied to $R17D/centroid_c64mb16_s0/)
+python $R17D/centroid_recipes.py > $R17D/centroid_recipes.md
