@@ -470,3 +470,10 @@ python reports/navigation/learner/round10/finals.py \
   "64 envs, 16 minibatches: + stage 2 (75 its; round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" \
   "64 envs, 16 minibatches: + stage 2 of 150 its=$R17D/s2long_mb16_s0,$R17D/s2long_mb16_s1,$R17D/s2long_mb16_s2" \
   "64 envs, 16 minibatches: + stage 2 of 300 its=$R17D/s2x4_mb16_s0,$R17D/s2x4_mb16_s1,$R17D/s2x4_mb16_s2" > $R17D/finals_s2long.md
+# (the concatenation run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R17D/e64mb16_concat_long_s0/)
+python reports/navigation/evaluate_seeds.py $R17D/e64mb16_concat_long_s0/stage1 $R17D/e64mb16_concat_long_s0 --mean-only \
+  --settings "cross-corridor test" > $R17D/concat_long_test.md
+multientity compare-runs "concatenation, 16 envs (rounds 6-7)=reports/navigation/learner/round6/concat_s0,$R7D/concat_s1,$R7D/concat_s2" \
+  "concatenation, 64 envs, stopped at ~2.6 M agent-steps (round 16)=$R16D/e64_concat_s0/stage1,$R16D/e64_concat_s1/stage1,$R16D/e64_concat_s2/stage1" \
+  "concatenation, 64 envs, 16 minibatches, 2,000 + 75 its (round 17)=$R17D/e64mb16_concat_long_s0" \
+  --out $R17D/concat_success_rate.md
