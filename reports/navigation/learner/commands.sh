@@ -444,11 +444,14 @@ multientity render $R16D/e64mb16_gee_s0/policy.npz --terrain open --robots 3 --g
 
 # ---- part 17 (session 23, runs in runs/s23/): round 16 (b)'s stage 2 twice as long; concatenation with four times the budget
 R17D=reports/navigation/learner/round17
-for s in 0 1 2; do
-  multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching \
-    --envs 64 --schedule linear --curriculum-replay --num-mini-batches 16 --validate-every 25 \
-    --reward-form potential --gamma 0.995 --learning-rate 1e-4 --iterations 150 --seed $s \
-    --init-policy $R16D/e64mb16_gee_s$s/stage1/policy.npz --out runs/s23/s2long_mb16_s$s > runs/s23/s2long_mb16_s$s.log 2>&1
+# stage 2 alone, from each seed's stage-1 final policy, 150 iterations (s2long_mb16_sN), then 300 (s2x4_mb16_sN)
+for run in s2long:150 s2x4:300; do name=${run%%:*}; its=${run##*:}
+  for s in 0 1 2; do
+    multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+      --envs 64 --schedule linear --curriculum-replay --num-mini-batches 16 --validate-every 25 \
+      --reward-form potential --gamma 0.995 --learning-rate 1e-4 --iterations $its --seed $s \
+      --init-policy $R16D/e64mb16_gee_s$s/stage1/policy.npz --out runs/s23/${name}_mb16_s$s > runs/s23/${name}_mb16_s$s.log 2>&1
+  done
 done
 $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --seed 0 \
   --out runs/s23/e64mb16_concat_long_s0 > runs/s23/e64mb16_concat_long_s0.log 2>&1
@@ -458,13 +461,7 @@ $C17 --seed 0 --out runs/s23/c64mb16_ramp_s0 > runs/s23/c64mb16_ramp_s0.log 2>&1
 multientity compare-mpc --checkpoint runs/s23/c64mb16_ramp_s0/policy.npz --scaling --no-gif --out runs/s23/cmp_c64mb16_ramp_s0
 # (logs, policy.npz and compare_mpc.md (= cmp_c64mb16_ramp_s0/centroid.md) copied to $R17D/centroid_c64mb16_s0/)
 python $R17D/centroid_recipes.py > $R17D/centroid_recipes.md
-# stage 2 of 300 iterations, likewise (s2x4_mb16_sN), then the finals of the three lengths:
-for s in 0 1 2; do
-  multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching \
-    --envs 64 --schedule linear --curriculum-replay --num-mini-batches 16 --validate-every 25 \
-    --reward-form potential --gamma 0.995 --learning-rate 1e-4 --iterations 300 --seed $s \
-    --init-policy $R16D/e64mb16_gee_s$s/stage1/policy.npz --out runs/s23/s2x4_mb16_s$s > runs/s23/s2x4_mb16_s$s.log 2>&1
-done
+# the finals of the three stage-2 lengths:
 # (each run's logs and policy.npz copied to $R17D/s2long_mb16_sN/ and $R17D/s2x4_mb16_sN/)
 python reports/navigation/learner/round10/finals.py \
   "64 envs, 16 minibatches: + stage 2 (75 its; round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" \
