@@ -455,11 +455,13 @@ for run in s2long:150 s2x4:300; do name=${run%%:*}; its=${run##*:}
 done
 $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --seed 0 \
   --out runs/s23/e64mb16_concat_long_s0 > runs/s23/e64mb16_concat_long_s0.log 2>&1
-# the centroid with (b)'s batch shape (64 envs, 16 minibatches), seed 0 only (seeds 1 and 2 were not run: no cores)
+# the centroid with (b)'s batch shape (64 envs, 16 minibatches), seeds 0-2 (seed 0 first, then 1 and 2 side by side)
 C17="multientity train centroid --encoder gee --iterations 250 --envs 64 --num-mini-batches 16 --schedule linear --learning-rate 3e-4 --reward-scale collision=-50 --time-limit 15 --collision-margin 0.4 --collision-shape ramp"
-$C17 --seed 0 --out runs/s23/c64mb16_ramp_s0 > runs/s23/c64mb16_ramp_s0.log 2>&1
-multientity compare-mpc --checkpoint runs/s23/c64mb16_ramp_s0/policy.npz --scaling --no-gif --out runs/s23/cmp_c64mb16_ramp_s0
-# (logs, policy.npz and compare_mpc.md (= cmp_c64mb16_ramp_s0/centroid.md) copied to $R17D/centroid_c64mb16_s0/)
+for s in 0 1 2; do
+  $C17 --seed $s --out runs/s23/c64mb16_ramp_s$s > runs/s23/c64mb16_ramp_s$s.log 2>&1
+  multientity compare-mpc --checkpoint runs/s23/c64mb16_ramp_s$s/policy.npz --scaling --no-gif --out runs/s23/cmp_c64mb16_ramp_s$s
+done
+# (logs, policy.npz and compare_mpc.md (= cmp_c64mb16_ramp_sN/centroid.md) copied to $R17D/centroid_c64mb16_sN/)
 python $R17D/centroid_recipes.py > $R17D/centroid_recipes.md
 # the finals of the three stage-2 lengths:
 # (each run's logs and policy.npz copied to $R17D/s2long_mb16_sN/ and $R17D/s2x4_mb16_sN/)

@@ -16,7 +16,8 @@ _spec = importlib.util.spec_from_file_location("round16_centroid_recipes", HERE.
 round16 = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(round16)
 
-RECIPES = round16.RECIPES + (("64 envs x 250 iterations, 16 minibatches (round 17), seed 0", [HERE / "centroid_c64mb16_s0"]),)
+RECIPES = round16.RECIPES + (("64 envs x 250 iterations, 16 minibatches (round 17), seeds 0-2",
+                              [HERE / f"centroid_c64mb16_s{s}" for s in range(3)]),)
 
 if __name__ == "__main__":
     round16.round9.main(RECIPES, title="Centroid: round 13 (e)'s recipe with 16 and with 64 envs per rollout, "
