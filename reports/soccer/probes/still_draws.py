@@ -15,9 +15,13 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[3]))
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[2]))
+sys.path.insert(0, str(HERE))
 
+from multientity.cmd_reproduce_soccer import ball_features, field_edge  # noqa: E402
 from multientity.soccer_events import record_match  # noqa: E402
+from pass_drill import observes  # noqa: E402
 from rl import load_policy  # noqa: E402
 
 LAST_S = 10.0
@@ -29,10 +33,8 @@ def main():
     ap.add_argument("--matches", type=int, default=12)
     args = ap.parse_args()
     policy = load_policy(args.checkpoint)
-    opts = policy.spec.get("extra", {}).get("env_options", {})
-    kw = dict(n_robots=3, n_opponents=3, opponent="still")
-    kw.update({k: opts[k] for k in ("field_edge", "observe_teammates", "observe_opponents", "ball_features")
-               if k in opts})
+    kw = dict(n_robots=3, n_opponents=3, opponent="still", ball_features=ball_features(policy),
+              field_edge=field_edge(policy), **observes(policy))
     print(f"{args.checkpoint} against still robots, {args.matches} matches (seeds 10000+k):")
     for k in range(args.matches):
         env, trace = record_match(policy, 10000 + k, kw)
