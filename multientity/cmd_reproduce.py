@@ -67,6 +67,9 @@ def _navigation_arguments(parser):
                              "reports/navigation/seed_runs_stage2/gee_s0): its progress.csv, validation.csv and run.json "
                              "stand in for <logs>/gee_*, and in the seed spread --gee stands in for its policy.npz; "
                              "default none: the shipped GEE policy is a best snapshot with its logs in <logs>")
+    parser.add_argument("--concat-run", default=None,
+                        help="the training run --concat is the final checkpoint of, as --gee-run for --gee "
+                             "(default none: the logs in <logs>/concat_*)")
     parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs_stage2"),
                         help="folder of training runs <encoder>_s<seed>/, each with its final policy.npz, for the "
                              "seed spread ('' skips it)")

@@ -537,6 +537,28 @@ def test_reproduce_navigation_says_when_the_shipped_run_started_from_another_pol
     assert "started from the parameters" not in "\n".join(cmd_reproduce._training_section(args))
 
 
+def test_reproduce_navigation_reads_the_concatenation_run_from_concat_run(tmp_path):
+    """--concat-run does for the concatenation policy what --gee-run does for the GEE one: its folder's logs
+    stand in for <logs>/concat_*, and in the seed spread the shipped checkpoint stands in for its policy.npz."""
+    import json
+    from multientity import cli, cmd_reproduce
+    seeds = tmp_path / "seed_runs"
+    run = seeds / "concat_s0"                 # the shipped run: its logs, no policy.npz
+    run.mkdir(parents=True)
+    (run / "progress.csv").write_text("iteration,agent_steps,time_s,episodes,success_rate\n2000,20400000,6900,100,0.7\n")
+    (run / "run.json").write_text(json.dumps({"settings": {"init_policy": None}}))
+    (seeds / "concat_s1").mkdir()             # a run without a policy that is not the shipped one: left out
+    ckpt = str(ROOT / "checkpoints" / "navigation_concat.npz")
+    args = cli.build_parser().parse_args(["reproduce", "navigation", "--concat", ckpt, "--concat-run", str(run),
+                                          "--seed-runs", str(seeds), "--logs", str(tmp_path / "none")])
+    assert args.concat_run == str(run) and args.gee_run is None
+    assert cmd_reproduce._log(args, "concat", "progress") == run / "progress.csv"
+    assert cmd_reproduce._log(args, "concat", "run") == run / "run.json"
+    assert cmd_reproduce._log(args, "gee", "progress") == tmp_path / "none" / "gee_progress.csv"
+    assert cmd_reproduce._seed_runs(args) == {"concat": [("concat_s0", pathlib.Path(ckpt))]}
+    assert "| concat | 2000 | 115.0 | 20,400,000 |" in "\n".join(cmd_reproduce._training_section(args))
+
+
 def test_compare_mpc_marks_unseen_robot_counts_only_when_the_policy_says_what_it_trained_with():
     from types import SimpleNamespace
 

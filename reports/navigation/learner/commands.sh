@@ -476,3 +476,29 @@ multientity compare-runs "concatenation, 16 envs (rounds 6-7)=reports/navigation
   "concatenation, 64 envs, stopped at ~2.6 M agent-steps (round 16)=$R16D/e64_concat_s0/stage1,$R16D/e64_concat_s1/stage1,$R16D/e64_concat_s2/stage1" \
   "concatenation, 64 envs, 16 minibatches, 2,000 + 75 its (round 17)=$R17D/e64mb16_concat_long_s0" \
   --out $R17D/concat_success_rate.md
+
+# ---- part 18 (session 24, runs in runs/s24/): concatenation with the 20 M budget, seeds 1 and 2; the GEE with the same budget
+R18D=reports/navigation/learner/round18
+for s in 1 2; do
+  $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --seed $s \
+    --out runs/s24/e64mb16_concat_long_s$s > runs/s24/e64mb16_concat_long_s$s.log 2>&1 &
+done
+$R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --seed 0 \
+  --out runs/s24/e64mb16_gee_long_s0 > runs/s24/e64mb16_gee_long_s0.log 2>&1 &
+wait
+# (the three ran side by side on the 2 cores, the GEE run at a higher priority from its start on;
+#  each run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R18D/<run>/)
+python reports/navigation/evaluate_seeds.py $R17D/e64mb16_concat_long_s0/stage1 $R18D/e64mb16_concat_long_s1/stage1 $R18D/e64mb16_concat_long_s2/stage1 \
+  $R17D/e64mb16_concat_long_s0 $R18D/e64mb16_concat_long_s1 $R18D/e64mb16_concat_long_s2 --mean-only \
+  --settings "cross-corridor test" > $R18D/concat_long_test.md
+python reports/navigation/evaluate_seeds.py $R18D/e64mb16_gee_long_s0/stage1 $R18D/e64mb16_gee_long_s0 --mean-only \
+  --settings "cross-corridor test" > $R18D/gee_long_test.md
+python reports/navigation/learner/round18/windows.py $R18D/e64mb16_gee_long_s0 --window 250 > $R18D/windows_gee_long.md
+python reports/navigation/learner/round18/windows.py $R17D/e64mb16_concat_long_s0 $R18D/e64mb16_concat_long_s1 $R18D/e64mb16_concat_long_s2 \
+  --window 250 > $R18D/windows_concat_long.md
+python reports/navigation/learner/round10/demo_failures.py $R18D/e64mb16_gee_long_s0/stage1/policy.npz \
+  --terrain cross_corridor --robots 4 --goals 3 --seed 1000 --episodes 50 > $R18D/gee_long_failures.txt
+multientity compare-runs "GEE, 64 envs, 16 minibatches, 500 + 75 its (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" \
+  "GEE, 2,000 + 75 its=$R18D/e64mb16_gee_long_s0" \
+  "concatenation, 2,000 + 75 its (rounds 17-18)=$R17D/e64mb16_concat_long_s0,$R18D/e64mb16_concat_long_s1,$R18D/e64mb16_concat_long_s2" \
+  --out $R18D/equal_budget_success_rate.md
