@@ -75,12 +75,13 @@ def check(name, ok, detail=""):
 #     --shaping-target matching --iterations 2000 --schedule linear --learning-rate 3e-4 \
 #     --curriculum-replay --validate-every 100 --seed 0
 # multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic \
-#     --shaping-target matching --iterations 1300 --seed 0
+#     --shaping-target matching --iterations 2000 --envs 64 --num-mini-batches 16 \
+#     --schedule linear --learning-rate 3e-4 --curriculum-replay --validate-every 50 --seed 0
 # ```
 #
-# (the GEE policy is that run's final checkpoint; the concatenation policy
-# the checkpoint of a longer run with the best success on validation
-# episodes; `reports/navigation.md` says how each was chosen).
+# (the GEE policy is the final checkpoint of a second stage of 300 iterations
+# from that run's final policy, the concatenation policy that run's final
+# checkpoint; `reports/navigation.md` says how each was trained).
 #
 # Here: open terrain, a budget of seconds (minutes outside CI).
 
@@ -134,9 +135,11 @@ import matplotlib.pyplot as plt
 # the potential form with a discount of 0.995 from that run's final policy
 # (reports/navigation/seed_runs_stage2/gee_s0/). It is stage 2's final
 # checkpoint, so its spec below counts stage 2's iterations only. The
-# concatenation policy is a snapshot of an earlier long run.
+# concatenation policy is the final checkpoint of one stage of 2,000
+# iterations with 64 envs (20 M agent-steps, four times the GEE's stage 1):
+# with less, it never succeeded (reports/navigation/learner.md, round 18).
 LOGS = {"gee": ROOT / "reports" / "navigation" / "seed_runs" / "gee_s0" / "progress.csv",
-        "concat": ROOT / "reports" / "navigation" / "concat_progress.csv"}
+        "concat": ROOT / "reports" / "navigation" / "seed_runs_stage2" / "concat_s0" / "progress.csv"}
 fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
 for name, log in LOGS.items():
     with open(log, newline="") as f:
