@@ -289,12 +289,13 @@ def _seed_spread_section(args, spread):
         return []
     L = ["", "## Seed spread: every run's final checkpoint", "",
          f"Each training run in `{checkout_relative(args.seed_runs)}` (a folder per seed, its final "
-         "`policy.npz`: no snapshot chosen; the recipe is `reports/navigation/learner.md`'s latest round), "
+         "`policy.npz`: no snapshot chosen; the folder's README says which recipe), "
          "Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
          f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "
          f"{args.zero_shot_episodes}`. Episodes of one setting are stepped together "
-         "(`run_episodes_batched`), so a figure can differ by an episode from a one-at-a-time evaluation "
-         "(BLAS rounding of batched rows). A concatenation policy built for 4 entities cannot take the demo's "
+         "(`run_episodes_batched`), so a figure can differ from a one-at-a-time evaluation: BLAS rounds "
+         "batched rows differently, some trajectories part, and a policy far from 0 and 100 % can gain or "
+         "lose a few episodes (the same seed's row against the test above). A concatenation policy built for 4 entities cannot take the demo's "
          "5 goals (—).", "",
          "| encoder | run | iteration | " + " | ".join(f"{label} success (95 % CI) | completion (s)"
                                                         for label, *_ in SPREAD_SETTINGS) + " |",

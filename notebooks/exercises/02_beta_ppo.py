@@ -266,7 +266,7 @@ check("exercise 4: GAE returns vs rl.ppo.gae", mine[1], ref[1], 1e-12)
 # empty ones, so no loss, mean or gradient sees them.
 
 # %%
-iterations = 30 if CI else 80
+iterations = 60 if CI else 80    # CI: 30 was enough on one CPU, gave 45 % on an AVX-512 one
 env = PointMassVecEnv(n_envs=32 if CI else 64, seed=0)
 summary = train(env, OUT_DIR, iterations=iterations, config=PPOConfig(), seed=0, checkpoint_every=10)
 policy = load_policy(summary["policy"])

@@ -8,7 +8,8 @@ zero-shot with 6 and 8 robots on the cross-corridor map (100 episodes each), wit
 Each argument is a training folder (its policy.npz: the final checkpoint) or a .npz file. Episode k of
 every setting is ``reset(seed=--seed + k)``, as ``multientity reproduce navigation``; the episodes
 are stepped together (``run_episodes_batched``), so a figure can differ from the one-episode-at-a-time
-evaluation of ``reproduce`` by an episode or two (BLAS rounding of batched rows).
+evaluation of ``reproduce``: BLAS rounds batched rows differently, some trajectories part, and a policy far
+from 0 and 100 % gains or loses a few episodes (the concatenation policy at about 90 %: 181 against 188 of 200).
 """
 
 import argparse

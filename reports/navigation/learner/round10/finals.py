@@ -7,8 +7,8 @@ min / median / max per recipe.
     OPENBLAS_NUM_THREADS=1 python reports/navigation/learner/round10/finals.py "LABEL=RUN,RUN,RUN" ...
 
 A RUN is a training folder (its policy.npz, the final checkpoint) or a .npz file. Episodes of one
-setting are stepped together (``run_episodes_batched``): a figure can differ by an episode from a
-one-at-a-time evaluation (BLAS rounding of batched rows).
+setting are stepped together (``run_episodes_batched``): a figure can differ from a one-at-a-time
+evaluation by a few episodes (BLAS rounds batched rows differently and some trajectories part).
 """
 
 import argparse
