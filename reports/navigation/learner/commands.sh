@@ -486,7 +486,8 @@ done
 $R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --seed 0 \
   --out runs/s24/e64mb16_gee_long_s0 > runs/s24/e64mb16_gee_long_s0.log 2>&1 &
 wait
-# (the three ran side by side on the 2 cores, the GEE run at a higher priority from its start on;
+# (the GEE run started ~10 min after the others, at nice 5; ~20 min in, the concatenation runs were reniced
+#  to 10, so from then on the GEE run had about one core and the two concatenation runs shared the other;
 #  each run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R18D/<run>/)
 python reports/navigation/evaluate_seeds.py $R17D/e64mb16_concat_long_s0/stage1 $R18D/e64mb16_concat_long_s1/stage1 $R18D/e64mb16_concat_long_s2/stage1 \
   $R17D/e64mb16_concat_long_s0 $R18D/e64mb16_concat_long_s1 $R18D/e64mb16_concat_long_s2 --mean-only \
@@ -502,3 +503,8 @@ multientity compare-runs "GEE, 64 envs, 16 minibatches, 500 + 75 its (round 16 b
   "GEE, 2,000 + 75 its=$R18D/e64mb16_gee_long_s0" \
   "concatenation, 2,000 + 75 its (rounds 17-18)=$R17D/e64mb16_concat_long_s0,$R18D/e64mb16_concat_long_s1,$R18D/e64mb16_concat_long_s2" \
   --out $R18D/equal_budget_success_rate.md
+python reports/navigation/learner/round18/batched_vs_one.py checkpoints/navigation_concat.npz > $R18D/batched_vs_one.txt
+# shipped: $R17D/e64mb16_concat_long_s0/stage1/policy.npz -> checkpoints/navigation_concat.npz; the three seeds' stage1/
+# logs (and policy.npz for seeds 1, 2) -> reports/navigation/seed_runs_stage2/concat_sN/; the report:
+multientity reproduce navigation --update-reports --gee-run reports/navigation/seed_runs_stage2/gee_s0 \
+  --concat-run reports/navigation/seed_runs_stage2/concat_s0
