@@ -295,8 +295,8 @@ def _seed_spread_section(args, spread):
          f"{args.zero_shot_episodes}`. Episodes of one setting are stepped together "
          "(`run_episodes_batched`), so a figure can differ from a one-at-a-time evaluation: BLAS rounds "
          "batched rows differently, some trajectories part, and a policy far from 0 and 100 % can gain or "
-         "lose a few episodes (the same seed's row against the test above). A concatenation policy built for 4 entities cannot take the demo's "
-         "5 goals (—).", "",
+         "lose a few episodes (the same seed's row against the test above). A concatenation policy built "
+         "for 4 entities cannot take the demo's 5 goals (—).", "",
          "| encoder | run | iteration | " + " | ".join(f"{label} success (95 % CI) | completion (s)"
                                                         for label, *_ in SPREAD_SETTINGS) + " |",
          "|---|---|---|" + "---|---|" * len(SPREAD_SETTINGS)]
