@@ -28,11 +28,15 @@ SETTINGS = (("cross-corridor test", "cross_corridor", 4, 3, 200), ("demo setting
             ("zero-shot 6 robots", "cross_corridor", 6, 3, 100), ("zero-shot 8 robots", "cross_corridor", 8, 3, 100))
 
 
-def score(policy, terrain, robots, goals, episodes, seed, sampled):
+def batched_env_kwargs(policy, terrain, robots, goals):
+    """``run_episodes_batched``'s env kwargs: the policy's training options with this setting in place."""
     opts = {k: v for k, v in policy.spec["extra"]["env_options"].items() if k not in ("n_robots", "n_goals", "terrain")}
-    kw = dict(opts, n_robots=robots, n_goals=goals, terrain=terrain, shaping=False)
+    return dict(opts, n_robots=robots, n_goals=goals, terrain=terrain, shaping=False)
+
+
+def score(policy, terrain, robots, goals, episodes, seed, sampled):
     agent = SampledActions(policy, seed) if sampled else policy
-    return summarize(run_episodes_batched(kw, agent, episodes, seed))
+    return summarize(run_episodes_batched(batched_env_kwargs(policy, terrain, robots, goals), agent, episodes, seed))
 
 
 def main():

@@ -11,10 +11,12 @@ import argparse
 import pathlib
 import sys
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[4]))
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[3]))
+sys.path.insert(0, str(HERE.parents[1]))       # reports/navigation: evaluate_seeds.py
 
+from evaluate_seeds import batched_env_kwargs  # noqa: E402
 from multientity.evaluation import make_agent, run_episodes, run_episodes_batched  # noqa: E402
-from rl import load_policy  # noqa: E402
 
 
 def main():
@@ -22,12 +24,9 @@ def main():
     ap.add_argument("policy")
     ap.add_argument("--episodes", type=int, default=40)
     args = ap.parse_args()
-    setting = dict(n_robots=4, n_goals=3, terrain="cross_corridor")
-    env, agent, _ = make_agent(args.policy, dict(setting, record=False))
-    one = run_episodes(env, agent, args.episodes, 1000)
-    policy = load_policy(args.policy)
-    opts = {k: v for k, v in policy.spec["extra"]["env_options"].items() if k not in setting}
-    batched = run_episodes_batched(dict(opts, shaping=False, **setting), policy, args.episodes, 1000)
+    env, policy, _ = make_agent(args.policy, dict(n_robots=4, n_goals=3, terrain="cross_corridor", record=False))
+    one = run_episodes(env, policy, args.episodes, 1000)
+    batched = run_episodes_batched(batched_env_kwargs(policy, "cross_corridor", 4, 3), policy, args.episodes, 1000)
     differ = [1000 + k for k, (a, b) in enumerate(zip(one, batched)) if a["success"] != b["success"]]
     both = [(a, b) for a, b in zip(one, batched) if a["success"] and b["success"]]
     same = sum(1 for a, b in both if a["completion_time_s"] == b["completion_time_s"])
