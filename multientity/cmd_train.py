@@ -167,7 +167,12 @@ def add_arguments(parser):
                         help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
                              "unreached goals: as potential differences, minus their maximum, or with success "
-                             "paying the discounted rest of their maximum; sim/navigation_reward.py)")
+                             "paying the discounted rest of their maximum; sim/navigation_reward.py); navigation "
+                             "also 'capped' (the table's wage, at most --distance-cap-s seconds' worth per goal, "
+                             "the rest paid on touching it)")
+    parser.add_argument("--distance-cap-s", type=float, default=None, metavar="S",
+                        help="navigation, --reward-form capped: each goal's budget of distance pay, in seconds "
+                             "at the goal (default 1.0)")
     parser.add_argument("--curriculum-replay", action="store_true", default=None,
                         help="navigation terrain curriculum: a success at the top level sends the env to a "
                              "uniformly drawn level, so the open terrains stay in the mix (without it a policy "
@@ -256,6 +261,8 @@ def env_options_from_args(args) -> dict:
             opts["shaping_target"] = args.shaping_target
         if getattr(args, "reward_form", None):
             opts["reward_form"] = args.reward_form
+        if getattr(args, "distance_cap_s", None) is not None and opts.get("reward_form") == "capped":
+            opts["distance_cap_s"] = float(args.distance_cap_s)     # (a stage 2 in another form drops it)
         if getattr(args, "entity_order", None):
             opts["entity_order"] = args.entity_order
         if getattr(args, "curriculum_replay", None):
@@ -347,7 +354,7 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
 # different value is an error (everything else -- iterations, minutes, checkpointing,
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
-                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "entity_order",
+                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "distance_cap_s", "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
                 "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
                 "ball_shaping_point", "ball_features", "field_edge", "pool_size",
@@ -422,6 +429,10 @@ def interrupted(args) -> str:
 
 def run(args) -> int:
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    if args.distance_cap_s is not None and "capped" not in (args.reward_form, args.stage2_reward_form):
+        raise ValueError("--distance-cap-s: only with --reward-form capped (or --stage2-reward-form capped)")
+    if args.distance_cap_s is not None and not args.distance_cap_s > 0:
+        raise ValueError(f"--distance-cap-s must be > 0, got {args.distance_cap_s}")
     if args.stage2_iterations or (args.resume and two_stage.is_two_stage(out)):
         return two_stage.run(args, run_one_stage)
     two_stage.check_options(args)

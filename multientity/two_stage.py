@@ -123,6 +123,8 @@ def stage_args(args, stage: int, out: pathlib.Path, state: str):
             a.init_policy = None
             for k in STAGE2_OPTIONS.values():
                 setattr(a, k, None)
+    if a.reward_form != "capped":     # the cap belongs to the stage in the capped form (on resume, its run.json)
+        a.distance_cap_s = None
     return a
 
 

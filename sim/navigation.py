@@ -130,7 +130,10 @@ class NavigationEnv:
     ``shaping_target`` ``"goals"``, ``"nearest"`` or ``"matching"`` (what it measures
     progress towards; module docstring), ``entity_order`` ``"index"`` (entities in
     robot / goal index order) or ``"distance"`` (nearest first, per robot; only
-    the concatenation encoder can tell, :func:`sim.navigation_obs.sort_by_distance`).
+    the concatenation encoder can tell, :func:`sim.navigation_obs.sort_by_distance`),
+    ``reward_form`` and ``reward_gamma`` (the reward's form and the discount it is
+    written for, :mod:`sim.navigation_reward`), ``distance_cap_s`` (s, > 0: the
+    capped form's budget of ``distance`` pay per goal).
     """
 
     task = "navigation"
@@ -141,7 +144,8 @@ class NavigationEnv:
                  local_map="coarse", history_steps=3, history_stride=5, comm_radius=None,
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
                  curriculum_level=0, shaping_metric="euclidean", shaping_target="goals",
-                 reward_form="paper", reward_gamma=0.99, entity_order="index", curriculum_replay=False):
+                 reward_form="paper", reward_gamma=0.99, entity_order="index", curriculum_replay=False,
+                 distance_cap_s=1.0):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -164,6 +168,8 @@ class NavigationEnv:
             raise ValueError(f"shaping_metric must be one of {SHAPING_METRICS}, got {shaping_metric!r}")
         if reward_form not in REWARD_FORMS:
             raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
+        if not float(distance_cap_s) > 0.0:
+            raise ValueError(f"distance_cap_s must be > 0, got {distance_cap_s!r}")
         if not 0.0 < float(reward_gamma) <= 1.0:
             raise ValueError(f"reward_gamma must be in (0, 1], got {reward_gamma!r}")
         if entity_order not in ENTITY_ORDERS:
@@ -177,6 +183,7 @@ class NavigationEnv:
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
         self.shaping_metric, self.shaping_target = shaping_metric, shaping_target
         self.reward_form, self.reward_gamma = reward_form, float(reward_gamma)
+        self.distance_cap_s = float(distance_cap_s)   # s, per goal; used by reward_form="capped" only
         self.entity_order = entity_order
         self._field = None                       # GeodesicField of the episode (geodesic shaping only)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
@@ -236,6 +243,7 @@ class NavigationEnv:
         self.episode_level = self.level if self.terrain == "curriculum" else float("nan")
         self.n_agents, self.n_goals = R, G
         self.reached = np.zeros(G, dtype=bool)
+        self.distance_paid = np.zeros(G)                             # (G,) s, the capped form's pay so far
         self.short_goal_w = w.robot_pos.copy()                       # (R, 2) world
         self.hist = np.repeat(w.robot_pos[None], self.H * self.stride + 1, axis=0)  # (T, R, 2), newest last
         self.steps, self.ep_return, self.done = 0, 0.0, False
@@ -390,12 +398,13 @@ def step_batch(envs, actions):
     ``truncated (E,)`` bool and the reward terms ``{term: (E,)}``.
     """
     e0 = envs[0]
-    same = (e0.dt, e0.scales, e0.shaping, e0.shaping_metric, e0.shaping_target, e0.reward_form, e0.reward_gamma)
+    same = (e0.dt, e0.scales, e0.shaping, e0.shaping_metric, e0.shaping_target, e0.reward_form, e0.reward_gamma,
+            e0.distance_cap_s)
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
         if (env.dt, env.scales, env.shaping, env.shaping_metric, env.shaping_target, env.reward_form,
-                env.reward_gamma) != same:
+                env.reward_gamma, env.distance_cap_s) != same:
             raise ValueError("step_batch: the envs must share dt, reward scales and shaping options")
         env.check_actions(a)
     E = len(envs)
@@ -405,6 +414,7 @@ def step_batch(envs, actions):
     worlds = [env.world for env in envs]
     pos0 = padded(live, [w.robot_pos for w in worlds])                                 # before the decision
     goals, reached0 = padded(goal_live, [env.goals for env in envs]), padded(goal_live, [env.reached for env in envs])
+    paid = padded(goal_live, [env.distance_paid for env in envs])                    # (E, G) s, updated in place
     collided = padded(live, _begin_steps(envs, actions))
     pos, vel, yaw = (padded(live, [getattr(w, k) for w in worlds]) for k in ("robot_pos", "robot_vel", "robot_yaw"))
     touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
@@ -421,10 +431,11 @@ def step_batch(envs, actions):
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
                                e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target,
                                e0.reward_form, e0.reward_gamma,
-                               np.array([env.max_steps - env.steps for env in envs]))
+                               np.array([env.max_steps - env.steps for env in envs]), paid, e0.distance_cap_s)
     reward = sum(terms.values())
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):
         env.reached = reached[e, :env.n_goals].copy()
+        env.distance_paid = paid[e, :env.n_goals].copy()
         truncated[e] = env._end_step(float(reward[e]), bool(success[e]))
     return reward, success, truncated, terms

@@ -55,9 +55,29 @@ loophole at its end instead:
   left after this one. Success is then the best way to spend the time left,
   and the wage early in an episode (all that exploration sees) is the table's.
 
-In the three fixed forms every other term is already a one-off or <= 0, so with
-time-outs treated as terminal, ending an episode by success is worth more than
-any way of lingering, for any time left. It is not the default: trained with it, the
+``reward_form="capped"`` keeps the table's wage and bounds it instead: each
+goal pays at most ``distance_cap_s`` seconds' worth of it (the env keeps, per
+goal, what it has paid so far), and touching the goal pays what is left of that
+budget at once:
+
+- ``distance`` [5]: per open goal ``min(dt exp(-d^2), cap - paid)``; on the
+  decision a goal is reached, ``cap - paid``; afterwards nothing. Every goal
+  pays ``cap`` in total if it is reached, less if not, so lingering near a goal
+  can only delay its pay, and until the budget runs out (1 s on the goal, about
+  the whole of a straight 1 m/s approach from 2 m with the default
+  ``cap = 1 s``) the pay per decision is the table's;
+- ``motion`` [1]: the table's ``mean clip(|v|, 0, 1)``, whose discounted sum
+  over any time left is below ``0.1 gamma / (1 - gamma)`` (9.9 at
+  ``gamma = 0.99``), less than the termination bonus (10) that finishing pays.
+
+The paid-so-far amounts are not in the observation: the reward depends on the
+episode's history through them, by at most ``5 cap`` per goal.
+
+In the potential, offset and complete forms every other term is already a
+one-off or <= 0, and in the capped form the one wage left (``motion``) is worth
+less than the termination bonus, so with time-outs treated as terminal, ending
+an episode by success is worth more than any way of lingering, for any time
+left (``tests/test_sim_navigation.py`` checks each form). None is the default: trained with the first three, the
 recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
 validation after 200-400 iterations where the table's form had 62-92 %,
 ``reports/navigation/learner.md``), so the table's form stays the default
@@ -107,7 +127,7 @@ SHAPING_METRICS = ("euclidean", "geodesic")
 # so the 1.4 m doors of the hardest rooms stay open (sim/geodesic.py; the door test reads this value)
 SHAPING_INFLATE = 0.0
 SHAPING_TARGETS = ("goals", "nearest", "matching")
-REWARD_FORMS = ("paper", "potential", "offset", "complete")
+REWARD_FORMS = ("paper", "potential", "offset", "complete", "capped")
 
 
 def ordered_sum(x):
@@ -164,7 +184,7 @@ def _nearest(D, robot_live):
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
                        robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99,
-                       decisions_left=None):
+                       decisions_left=None, distance_paid=None, distance_cap_s=1.0):
     """Team reward terms of one decision for E envs at once, padded: each term (E,).
 
     robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
@@ -173,7 +193,10 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     bool; success (E,) bool; robot_goal_dist None (straight-line distances)
     or ``(before (E, R, G), now (E, R, G))`` robot-to-goal distances (m), e.g.
     geodesic; decisions_left (E,) int, the decisions an env has left after
-    this one (needed for ``reward_form="complete"``). Padded robots and goals may hold anything. See
+    this one (needed for ``reward_form="complete"``); distance_paid (E, G)
+    float, the ``distance`` pay (s, before its scale) each goal has given so
+    far, needed for ``reward_form="capped"`` and **updated in place** by this
+    decision's pay, with distance_cap_s (s) its budget per goal. Padded robots and goals may hold anything. See
     :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``
     and ``gamma``.
     """
@@ -207,6 +230,14 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
         distance = dt * ordered_sum(np.where(goal_live, np.where(reached_now, 1.0, np.exp(-dist ** 2)), 0.0))
         wage = dt * (sc["distance"] * goal_live.sum(1) + sc["motion"])             # (E,) the maximum per decision
         completion = np.where(success, wage * discounted_rest(gamma, decisions_left), 0.0)
+    elif reward_form == "capped":   # the table's wage, at most distance_cap_s per goal; a touch pays the rest
+        if distance_paid is None:
+            raise ValueError("distance_paid is required when reward_form='capped'")
+        rest = np.maximum(distance_cap_s - distance_paid, 0.0)                       # (E, G) s
+        newly = reached_now & ~reached_before & goal_live
+        pay = np.where(open_now, np.minimum(dt * np.exp(-dist ** 2), rest), np.where(newly, rest, 0.0))
+        distance_paid += pay
+        distance = ordered_sum(pay)
     else:   # "potential": gamma Phi(s') - Phi(s), Phi = sum over goals of (1 if reached else exp(-d^2))
         if robot_pos_before is None:
             raise ValueError("robot_pos_before is required when reward_form='potential'")
@@ -260,7 +291,7 @@ def _progress(D0, D1, robot_live, open_before, open_now, shaping_target):
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
                  scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
-                 reward_form="paper", gamma=0.99, decisions_left=None):
+                 reward_form="paper", gamma=0.99, decisions_left=None, distance_paid=None, distance_cap_s=1.0):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
@@ -271,22 +302,28 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     geodesic field of ``shaping_metric="geodesic"``. ``shaping_target``: what
     ``shaping_progress`` measures progress towards (module docstring).
     ``reward_form``: ``"paper"`` (the table's per-decision terms),
-    ``"potential"`` or ``"offset"`` (the same terms without the reward for
+    ``"potential"``, ``"offset"``, ``"complete"`` or ``"capped"`` (the same terms without the reward for
     lingering; module docstring); ``gamma``: the discount the potential form
     and the complete form are written for; ``decisions_left`` (int) the
-    decisions left in the episode after this one (complete form).
+    decisions left in the episode after this one (complete form);
+    ``distance_paid`` a float array (G,) of what each goal's ``distance`` term
+    has paid so far (s, before its scale), updated in place, and
+    ``distance_cap_s`` its budget per goal (capped form).
     Returns a dict term -> float; the reward is the sum of its values. (One
     env of :func:`reward_terms_batch`.)
     """
     robot_pos = np.asarray(robot_pos, dtype=np.float64)
     R, G = len(robot_pos), len(goals)
     one = lambda x: None if x is None else np.asarray(x)[None]         # noqa: E731  add the env axis
+    paid = None if distance_paid is None else np.array(distance_paid, dtype=np.float64)[None]
     t = reward_terms_batch(one(robot_pos), one(robot_vel), np.ones((1, R), bool), one(goals),
                            np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
                            np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
                            None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
                            shaping_target, reward_form, gamma,
-                           None if decisions_left is None else np.array([decisions_left]))
+                           None if decisions_left is None else np.array([decisions_left]), paid, distance_cap_s)
+    if distance_paid is not None:
+        distance_paid[...] = paid[0]
     return {k: float(v[0]) for k, v in t.items()}
 
 

@@ -28,6 +28,24 @@ def _error_line(capsys, argv):
     return capsys.readouterr().err
 
 
+def test_the_capped_forms_budget_is_stored_with_its_stage_only(tmp_path, capsys):
+    """--distance-cap-s goes into the env options of the stage in the capped form (so evaluation
+    rebuilds that reward), not into a stage 2 in another form; without the capped form it is an error."""
+    out = tmp_path / "cap"
+    assert cli.main(["train", "navigation", "--iterations", "1", *BASE, "--reward-form", "capped",
+                     "--distance-cap-s", "2", "--stage2-iterations", "1", "--stage2-reward-form", "potential",
+                     "--out", str(out)]) == 0
+    stage1 = json.loads((out / "stage1" / "run.json").read_text())["env_options"]
+    stage2 = json.loads((out / "stage2" / "run.json").read_text())["env_options"]
+    assert stage1["reward_form"] == "capped" and stage1["distance_cap_s"] == 2.0
+    assert stage2["reward_form"] == "potential" and "distance_cap_s" not in stage2
+    for bad, msg in ((["--distance-cap-s", "2"], "--distance-cap-s: only with --reward-form capped"),
+                     (["--reward-form", "capped", "--distance-cap-s", "0"], "--distance-cap-s must be > 0")):
+        err = _error_line(capsys, ["train", "navigation", "--iterations", "1", *BASE, *bad,
+                                   "--out", str(tmp_path / "bad")])
+        assert msg in err, bad
+
+
 def test_two_stages_equal_the_two_separate_commands_and_merge_end_to_end(tmp_path):
     out = tmp_path / "two"
     assert cli.main(["train", "navigation", "--iterations", "2", *SMALL, *STAGE2, "--out", str(out)]) == 0

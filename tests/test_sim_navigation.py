@@ -269,6 +269,92 @@ def test_finishing_beats_lingering_for_any_time_left_only_without_the_loophole(f
         assert 30 <= first <= 50, first                                 # lingering pays beyond ~4 s left
 
 
+def test_capped_reward_pays_the_tables_wage_up_to_its_budget_and_the_rest_on_touching():
+    """reward_form='capped': each open goal pays min(dt exp(-d^2), cap - paid), the decision that
+    reaches it pays cap - paid, a goal reached earlier nothing; ``distance_paid`` (G,) s is updated
+    in place; every other term is the paper form's."""
+    dt, cap = 0.1, 0.25
+    before_pos = np.array([[0.0, 0.0], [5.0, 0.0]])
+    pos = np.array([[0.0, 0.5], [5.0, 0.0]])
+    vel = np.array([[0.5, 0.0], [2.0, 0.0]])
+    goals = np.array([[0.0, 1.0], [5.0, 0.3], [9.0, 9.0]])     # goal 1 touched now, goal 2 reached earlier
+    r0, r1 = np.array([False, False, True]), np.array([False, True, True])
+    paid = np.array([0.2, 0.05, 0.0])
+    kw = dict(success=False, dt=dt, robot_pos_before=before_pos, distance_cap_s=cap)
+    t = reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), reward_form="capped", distance_paid=paid, **kw)
+    wage0 = dt * math.exp(-0.25)                                # 0.5 m from goal 0: 0.0779 > the 0.05 left
+    assert t["distance"] == pytest.approx(5.0 * ((cap - 0.2) + (cap - 0.05)))
+    np.testing.assert_allclose(paid, [cap, cap, 0.0])           # both budgets spent, in place
+    assert wage0 > cap - 0.2
+    paper = reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), reward_form="paper", **kw)
+    for k in ("termination", "motion", "neighbor", "collision", "shaping_progress", "shaping_goal"):
+        assert t[k] == paper[k]
+    # with budget left, an open goal pays the table's wage exactly
+    fresh = np.zeros(3)
+    t = reward_terms(pos, vel, goals, r0, r0, np.zeros(2, bool), reward_form="capped", distance_paid=fresh, **kw)
+    paper = reward_terms(pos, vel, goals, r0, r0, np.zeros(2, bool), reward_form="paper", **kw)
+    assert t["distance"] == pytest.approx(paper["distance"]) and fresh[0] == pytest.approx(wage0)
+    with pytest.raises(ValueError, match="distance_paid"):
+        reward_terms(pos, vel, goals, r0, r1, np.zeros(2, bool), reward_form="capped", **kw)
+    with pytest.raises(ValueError, match="distance_cap_s"):
+        nav(reward_form="capped", distance_cap_s=0.0)
+
+
+def test_capped_reward_finishing_beats_lingering_for_any_time_left():
+    """The situation of the test above (one robot circling 0.85 m from the last open goal at
+    1 m/s), played decision by decision because the capped form remembers what each goal has
+    paid: touching now beats circling n decisions and timing out, and circling n decisions
+    and then touching, for every n up to the 450 of an episode (time-outs terminal)."""
+    gamma, dt, d = 0.99, 0.1, 0.85
+    goals, reached = np.array([[0.0, 0.0], [20.0, 0.0]]), np.array([False, True])
+    step = 1.0 * dt / d
+    circle = lambda a: np.array([d * math.cos(a), d * math.sin(a)])      # noqa: E731
+
+    def reward(a0, touch, paid):
+        a1 = a0 + step
+        p1, v = ((0.7 * circle(a0) / d, np.array([-1.0, 0.0])) if touch
+                 else (circle(a1), np.array([-math.sin(a1), math.cos(a1)])))
+        now = np.array([True, True]) if touch else reached
+        return sum(reward_terms(np.array([p1]), np.array([v]), goals, reached, now, np.zeros(1, bool), touch,
+                                dt=dt, robot_pos_before=np.array([circle(a0)]), reward_form="capped",
+                                gamma=gamma, distance_paid=paid).values())
+    finish_now = reward(0.0, True, np.zeros(2))
+    paid, linger, best_later = np.zeros(2), 0.0, -np.inf
+    for n in range(1, 451):
+        best_later = max(best_later, linger + gamma ** (n - 1) * reward((n - 1) * step, True, paid.copy()))
+        linger += gamma ** (n - 1) * reward((n - 1) * step, False, paid)
+        assert finish_now > linger, n
+    assert finish_now >= best_later
+    assert paid[0] == pytest.approx(1.0)           # the budget (1 s) ran out while circling, then paid nothing
+    assert finish_now > 10.0 + 5.0                 # termination + the whole budget at once
+
+
+def test_capped_reward_pays_each_reached_goal_its_budget_exactly_alone_and_in_a_batch():
+    """Episodes in the capped form: a reached goal has paid 5 x cap in all, and step_batch of two
+    envs with different goal counts (padded) gives each the rewards it gets stepped alone."""
+    def make(goals):
+        env = nav(reward_form="capped", distance_cap_s=0.5, n_robots=1, n_goals=(1, 4))
+        env.reset_to([[0.0, 0.0]], [0.0], goals)
+        return env
+    layouts = ([[1.5, 0.0], [3.0, 0.5]], [[2.0, 0.0]])
+    alone, batch = [make(g) for g in layouts], [make(g) for g in layouts]
+    forward = [np.array([[1.0, 0.0]]) for _ in layouts]
+    pay_alone, pay_batch = [[], []], [[], []]
+    while not all(e.done for e in alone):
+        live = [k for k, e in enumerate(alone) if not e.done]
+        for k in live:
+            _, r, _, _, info = alone[k].step(forward[k])
+            pay_alone[k].append((r[0], info["reward_terms"]["distance"]))
+        r, _, _, terms = step_batch([batch[k] for k in live], [forward[k] for k in live])
+        for i, k in enumerate(live):
+            pay_batch[k].append((r[i], terms["distance"][i]))
+    assert pay_alone == pay_batch                                   # bit for bit
+    for env, pays, g in zip(alone, pay_alone, layouts):
+        assert env.reached.all()
+        assert sum(p[1] for p in pays) == pytest.approx(5.0 * 0.5 * len(g), abs=1e-12)
+        np.testing.assert_allclose(env.distance_paid, 0.5)
+
+
 @pytest.mark.parametrize("form", ["potential", "paper"])
 def test_time_term_is_off_by_default_and_charges_every_decision(form):
     """``time`` (scale per second, default 0): absent from the terms unless scaled; scaled -1, it costs
