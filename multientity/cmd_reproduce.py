@@ -66,7 +66,8 @@ def _navigation_arguments(parser):
                         help="the training run --gee is the final checkpoint of (e.g. "
                              "reports/navigation/seed_runs_stage2/gee_s0): its progress.csv, validation.csv and run.json "
                              "stand in for <logs>/gee_*, and in the seed spread --gee stands in for its policy.npz; "
-                             "default none: the shipped GEE policy is a best snapshot with its logs in <logs>")
+                             "default none: the logs in <logs>/gee_* (the layout of the first shipped policy, "
+                             "a best-validation snapshot)")
     parser.add_argument("--concat-run", default=None,
                         help="the training run --concat is the final checkpoint of, as --gee-run for --gee "
                              "(default none: the logs in <logs>/concat_*)")

@@ -81,7 +81,11 @@ left (``tests/test_sim_navigation.py`` checks each form). None is the default: t
 recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
 validation after 200-400 iterations where the table's form had 62-92 %,
 ``reports/navigation/learner.md``), so the table's form stays the default
-until a loophole-free reward learns at least as well.
+until a loophole-free reward learns at least as well. With 64 envs and 16
+minibatches the potential form learns later than the table's (first 90 %
+validation at 4.5-5.5 M agent-steps against 2.5 M) but holds to 20 M, where
+the table's form learns the loophole (two seeds against one, the same
+report, round 19).
 
 ``time`` [0, off by default; per second, e.g. ``--reward-scale time=-1``]: ``dt`` every
 decision, in every form; with a negative scale each second the episode runs costs the same,

@@ -508,3 +508,13 @@ python reports/navigation/learner/round18/batched_vs_one.py checkpoints/navigati
 # logs (and policy.npz for seeds 1, 2) -> reports/navigation/seed_runs_stage2/concat_sN/; the report:
 multientity reproduce navigation --update-reports --gee-run reports/navigation/seed_runs_stage2/gee_s0 \
   --concat-run reports/navigation/seed_runs_stage2/concat_s0
+
+# ---- part 19 (session 25, runs in runs/s25/): loophole-free rewards with the 20 M budget (GEE, seeds 0 and 1):
+# the potential form from scratch, and the capped form (the table's wage, at most 1 s of it per goal)
+R19D=reports/navigation/learner/round19
+for form in potential capped; do for s in 0 1; do
+  $R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --reward-form $form --seed $s \
+    --out runs/s25/e64mb16_gee_${form:0:3}_long_s$s > runs/s25/e64mb16_gee_${form:0:3}_long_s$s.log 2>&1 &
+done; done; wait
+# (the two potential runs started first; the capped runs ~17 min later at nice 10, so they ran mostly after them;
+#  each run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R19D/<run>/)
