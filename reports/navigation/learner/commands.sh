@@ -517,4 +517,14 @@ for form in potential capped; do for s in 0 1; do
     --out runs/s25/e64mb16_gee_${form:0:3}_long_s$s > runs/s25/e64mb16_gee_${form:0:3}_long_s$s.log 2>&1 &
 done; done; wait
 # (the two potential runs started first; the capped runs ~17 min later at nice 10, so they ran mostly after them;
-#  each run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R19D/<run>/)
+#  capped seed 1 was stopped at iteration ~100 to free its core for potential seed 2, started then at nice 10:
+$R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --reward-form potential --seed 2 \
+  --out runs/s25/e64mb16_gee_pot_long_s2 > runs/s25/e64mb16_gee_pot_long_s2.log 2>&1 &
+#  each finished run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R19D/<run>/)
+python reports/navigation/evaluate_seeds.py $R19D/e64mb16_gee_pot_long_s0/stage1 $R19D/e64mb16_gee_pot_long_s1/stage1 \
+  $R19D/e64mb16_gee_pot_long_s0 $R19D/e64mb16_gee_pot_long_s1 --mean-only > $R19D/pot_long_test.md
+python reports/navigation/learner/round18/windows.py $R18D/e64mb16_gee_long_s0 $R19D/e64mb16_gee_pot_long_s0 \
+  $R19D/e64mb16_gee_pot_long_s1 --window 250 > $R19D/windows_pot_long.md
+multientity compare-runs "GEE, the table's form, 2,000 + 75 its (round 18)=$R18D/e64mb16_gee_long_s0" \
+  "GEE, the potential form, 2,000 + 75 its=$R19D/e64mb16_gee_pot_long_s0,$R19D/e64mb16_gee_pot_long_s1" \
+  --out $R19D/potential_long_success_rate.md
