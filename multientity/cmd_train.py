@@ -164,7 +164,8 @@ def add_arguments(parser):
                              "cost, the default) or 'ramp' (its cost grows linearly from 0 at 1.6 m + the margin "
                              "to the full cost at 1.6 m; needs --collision-margin > 0; training only)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
-                        help="navigation or packing reward: 'paper' (the table's terms, the default); 'potential', "
+                        help="navigation or packing reward: 'paper' (the table's terms; navigation's default, packing's is "
+                             "'potential'); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
                              "unreached goals: as potential differences, minus their maximum, or with success "
                              "paying the discounted rest of their maximum; sim/navigation_reward.py); navigation "
