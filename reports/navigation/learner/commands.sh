@@ -521,10 +521,15 @@ done; done; wait
 $R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --reward-form potential --seed 2 \
   --out runs/s25/e64mb16_gee_pot_long_s2 > runs/s25/e64mb16_gee_pot_long_s2.log 2>&1 &
 #  each finished run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R19D/<run>/)
+# (at the session's end potential seed 2 was stopped with SIGTERM at stage-1 iteration 1,877 and capped seed 0 in its
+#  stage 2 at iteration 5; seed 2's logs and stage1/checkpoint.npz are in $R19D/unfinished/ -- to finish it, copy that
+#  folder to runs/ and run `multientity train navigation --resume --out runs/<copy>`; capped seed 0's stage 1 -> $R19D/)
+python reports/navigation/evaluate_seeds.py $R19D/e64mb16_gee_cap_long_s0/stage1 --mean-only > $R19D/cap_long_test.md
+python reports/navigation/learner/round18/windows.py $R19D/e64mb16_gee_cap_long_s0 --window 250 > $R19D/windows_cap_long.md
 python reports/navigation/evaluate_seeds.py $R19D/e64mb16_gee_pot_long_s0/stage1 $R19D/e64mb16_gee_pot_long_s1/stage1 \
   $R19D/e64mb16_gee_pot_long_s0 $R19D/e64mb16_gee_pot_long_s1 --mean-only > $R19D/pot_long_test.md
 python reports/navigation/learner/round18/windows.py $R18D/e64mb16_gee_long_s0 $R19D/e64mb16_gee_pot_long_s0 \
-  $R19D/e64mb16_gee_pot_long_s1 --window 250 > $R19D/windows_pot_long.md
+  $R19D/e64mb16_gee_pot_long_s1 $R19D/unfinished/e64mb16_gee_pot_long_s2 --window 250 > $R19D/windows_pot_long.md
 multientity compare-runs "GEE, the table's form, 2,000 + 75 its (round 18)=$R18D/e64mb16_gee_long_s0" \
-  "GEE, the potential form, 2,000 + 75 its=$R19D/e64mb16_gee_pot_long_s0,$R19D/e64mb16_gee_pot_long_s1" \
-  --out $R19D/potential_long_success_rate.md
+  "GEE, the potential form, 2,000 + 75 its (seed 2 stopped at 1,877)=$R19D/e64mb16_gee_pot_long_s0,$R19D/e64mb16_gee_pot_long_s1,$R19D/unfinished/e64mb16_gee_pot_long_s2/stage1" \
+  "GEE, the capped form, stage 1 (2,000 its)=$R19D/e64mb16_gee_cap_long_s0/stage1" --out $R19D/loophole_free_success_rate.md
