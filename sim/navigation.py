@@ -414,7 +414,8 @@ def step_batch(envs, actions):
     worlds = [env.world for env in envs]
     pos0 = padded(live, [w.robot_pos for w in worlds])                                 # before the decision
     goals, reached0 = padded(goal_live, [env.goals for env in envs]), padded(goal_live, [env.reached for env in envs])
-    paid = padded(goal_live, [env.distance_paid for env in envs])                    # (E, G) s, updated in place
+    capped = e0.reward_form == "capped"          # only that form keeps per-goal state, so only it pays for it
+    paid = padded(goal_live, [env.distance_paid for env in envs]) if capped else None    # (E, G) s, updated in place
     collided = padded(live, _begin_steps(envs, actions))
     pos, vel, yaw = (padded(live, [getattr(w, k) for w in worlds]) for k in ("robot_pos", "robot_vel", "robot_yaw"))
     touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
@@ -436,6 +437,7 @@ def step_batch(envs, actions):
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):
         env.reached = reached[e, :env.n_goals].copy()
-        env.distance_paid = paid[e, :env.n_goals].copy()
+        if capped:
+            env.distance_paid = paid[e, :env.n_goals].copy()
         truncated[e] = env._end_step(float(reward[e]), bool(success[e]))
     return reward, success, truncated, terms
