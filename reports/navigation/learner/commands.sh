@@ -4,7 +4,7 @@
 # runs/l11/<name>/ (each command's stdout went to runs/l11/<name>.log; progress.csv, validation.csv: 50 cross-corridor episodes, seeds 5000 + k).
 set -euo pipefail
 export OPENBLAS_NUM_THREADS=1
-BASE="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 200"
+BASE="multientity train navigation --reward-form paper --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 200"
 # all four changes together (stopped by hand at iteration ~355 when both seeds had stalled):
 for s in 0 1; do
   $BASE --reward-form potential --normalize-observations --scale-rewards --no-bootstrap-time-outs \
@@ -59,12 +59,12 @@ multientity compare-runs "table's reward, bootstrapped time-outs (today), 5 M ag
   "table's reward, termination x4=$L/term40_s1" --out $L/long_runs.md
 # concatenation, today's recipe, seed 1 (stopped by hand at iteration 748 of 2000, end of the session;
 # resumable from runs/l11/concat_s1/checkpoint.npz at iteration 740):
-multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+multientity train navigation --reward-form paper --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
   --validate-every 200 --iterations 2000 --seed 1 --out runs/l11/concat_s1
 
 # ---- third round (runs/l13, code of this round): value clipping, terminal time-outs to the collapse,
 # ---- loophole-free forms with value clipping, concatenation with sorted entities; seed 1 throughout ----
-R3="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --no-bootstrap-time-outs --seed 1"
+R3="multientity train navigation --reward-form paper --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --no-bootstrap-time-outs --seed 1"
 $R3 --no-use-clipped-value-loss --reward-form paper --out runs/l13/papernv_s1                              # stopped at 125
 $R3 --no-use-clipped-value-loss --reward-form complete --out runs/l13/complete_s1                         # stopped at 200
 $R3 --no-use-clipped-value-loss --reward-form potential --reward-scale distance=50 --out runs/l13/pot50_s1  # stopped at 200
@@ -77,7 +77,7 @@ multientity train navigation --out runs/l13/paperterm_s1 --resume --iterations 2
 cp -r runs/l11/potential_s1 runs/l13/potential_s1
 multientity train navigation --out runs/l13/potential_s1 --resume --iterations 2000 --validate-every 100   # stopped at 1997
 # concatenation with each robot's entities nearest first (entity_order="distance"), everything else as concat_s1:
-multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+multientity train navigation --reward-form paper --encoder concat --terrain curriculum --shaping-metric geodesic --shaping-target matching \
   --validate-every 200 --iterations 2000 --seed 1 --entity-order distance --out runs/l13/concatsort_s1   # stopped at 692
 # (logs copied to reports/navigation/learner/round3/<name>/; potential_s1 stopped at the end of the session)
 L3=reports/navigation/learner/round3
@@ -96,7 +96,7 @@ python reports/diagnostics/deterministic_vs_sampled.py --all runs/l11/paper_s1 r
 
 # ---- fourth round (runs/l14, code of this round): CleanRL's linear learning-rate annealing instead of the
 # ---- KL-adaptive schedule; every snapshot validated with the Beta mean and with sampled actions ----
-R4="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 3e-4"
+R4="multientity train navigation --reward-form paper --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 3e-4"
 $R4 --seed 1 --out runs/l14/lin_s1
 $R4 --seed 2 --out runs/l14/lin_s2
 $R4 --seed 0 --out runs/l14/lin_s0     # started late, stopped at iteration ~220 (resumable with --resume)
@@ -145,7 +145,7 @@ R6="$R5 --encoder concat"        # R5 names --encoder gee first; the later flag 
 $R6 --seed 0 --out runs/s7/concat_s0
 $R6 --reward-form potential --seed 0 --out runs/s7/concat_pot_s0
 # one robot on open terrain, 1 / 2 / 4 goals, 300 iterations, the table's reward (p_*) and the potential form (q_*):
-P="multientity train navigation --terrain open --robots 1 --shaping-metric geodesic --shaping-target matching --iterations 300 --schedule linear --learning-rate 3e-4 --seed 0"
+P="multientity train navigation --reward-form paper --terrain open --robots 1 --shaping-metric geodesic --shaping-target matching --iterations 300 --schedule linear --learning-rate 3e-4 --seed 0"
 for e in concat gee; do for g in 1 4; do
   $P --encoder $e --goals $g --out runs/s7/p_${e}_g$g
 done; done
@@ -171,7 +171,7 @@ $R7 --seed 1 --out runs/s8/gee_pot_s1
 python reports/navigation/learner/round7/bc_probe.py --out runs/s8/bc
 # PPO from the cloned students on the cross-corridor test setting (its value head starts untrained), and
 # concatenation from a fresh init on the same setting:
-FT="multientity train navigation --terrain cross_corridor --robots 4 --goals 3 --iterations 300 --validate-every 50 \
+FT="multientity train navigation --reward-form paper --terrain cross_corridor --robots 4 --goals 3 --iterations 300 --validate-every 50 \
     --schedule linear --learning-rate 3e-4 --seed 0"
 $FT --encoder concat --init-policy runs/s8/bc/bc_concat.npz --out runs/s8/ft_concat
 $FT --encoder gee --init-policy runs/s8/bc/bc_gee.npz --out runs/s8/ft_gee
@@ -231,7 +231,7 @@ python reports/navigation/learner/round8/centroid_failures.py $R9D/centroid_m02_
 # ---- round 10 (session 14): a second stage from round 5's final checkpoints (learner.md "Round 10") ----
 # 300 more iterations from each round-5 seed's final policy (--init-policy: the parameters, a fresh optimizer
 # and curriculum), linear lr 1e-4 -> 0, validation every 50; the reward form, the goal range and gamma vary.
-R10="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 50 --iterations 300 --schedule linear --learning-rate 1e-4 --curriculum-replay"
+R10="multientity train navigation --reward-form paper --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 50 --iterations 300 --schedule linear --learning-rate 1e-4 --curriculum-replay"
 # (round 5 seed 0's final policy was checkpoints/navigation_gee.npz when these ran; it is now kept in seed_runs/gee_s0)
 INIT0=reports/navigation/seed_runs/gee_s0/policy.npz; INIT1=reports/navigation/seed_runs/gee_s1/policy.npz; INIT2=reports/navigation/seed_runs/gee_s2/policy.npz
 for s in 0 1 2; do
@@ -288,7 +288,7 @@ multientity compare-runs "round 5 recipe, one core per run=$R10D/t90_s0,$R10D/t9
 #     stage 2 = round 10's stage (potential, gamma 0.995, lr 1e-4 -> 0) over the other 1,000; seeds 0 and 1 side by
 #     side, one core each, nothing else running. (Run as the two separate commands, which the one-command form
 #     below reproduces bit for bit: tests/test_cli_two_stage.py.)
-C11="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --schedule linear --curriculum-replay"
+C11="multientity train navigation --reward-form paper --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --schedule linear --curriculum-replay"
 for s in 0 1; do
   ( $C11 --seed $s --iterations 1000 --learning-rate 3e-4 --out runs/s15/ts_s$s/stage1
     $C11 --seed $s --iterations 1000 --learning-rate 1e-4 --reward-form potential --gamma 0.995 \
@@ -297,7 +297,7 @@ done; wait
 python -c "import pathlib; from multientity.two_stage import merge; [merge(pathlib.Path(f'runs/s15/ts_s{s}')) for s in (0, 1)]"
 # (b) the shipped two-stage recipe in one command with stage 1 at half the learning rate (1.5e-4 -> 0, 2,000 its),
 #     then round 10's stage 2 (300 its); seeds 0 and 1 side by side, then seed 2
-L11="multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 1.5e-4 --curriculum-replay --stage2-iterations 300 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
+L11="multientity train navigation --reward-form paper --encoder gee --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 100 --iterations 2000 --schedule linear --learning-rate 1.5e-4 --curriculum-replay --stage2-iterations 300 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
 $L11 --seed 0 --out runs/s15/lowlr_s0 & $L11 --seed 1 --out runs/s15/lowlr_s1 & wait
 #     (both were stopped with SIGTERM at iteration ~1,423 of stage 1, once each had failed to hold 90 %, to free the
 #     cores; resumed from their iteration-1,420 checkpoints while a soccer run shared the cores, so their minutes after
@@ -380,7 +380,7 @@ python $R15D/comm_radius.py checkpoints/centroid_gee.npz reports/navigation/lear
 # 500 iterations ~ 5 M agent-steps, stage 2 75 iterations), validation every 25 iterations (the same agent-steps
 # apart as every 100 at 16 envs). Six runs side by side on the 2 cores (runs/s22/).
 R16D=reports/navigation/learner/round16
-R16="multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 25 --iterations 500 --envs 64 --schedule linear --learning-rate 3e-4 --curriculum-replay --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
+R16="multientity train navigation --reward-form paper --terrain curriculum --shaping-metric geodesic --shaping-target matching --validate-every 25 --iterations 500 --envs 64 --schedule linear --learning-rate 3e-4 --curriculum-replay --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
 for enc in gee concat; do for s in 0 1 2; do
   $R16 --encoder $enc --seed $s --out runs/s22/e64_${enc}_s$s > runs/s22/e64_${enc}_s$s.log 2>&1 &
 done; done; wait
@@ -447,7 +447,7 @@ R17D=reports/navigation/learner/round17
 # stage 2 alone, from each seed's stage-1 final policy, 150 iterations (s2long_mb16_sN), then 300 (s2x4_mb16_sN)
 for run in s2long:150 s2x4:300; do name=${run%%:*}; its=${run##*:}
   for s in 0 1 2; do
-    multientity train navigation --terrain curriculum --shaping-metric geodesic --shaping-target matching \
+    multientity train navigation --reward-form paper --terrain curriculum --shaping-metric geodesic --shaping-target matching \
       --envs 64 --schedule linear --curriculum-replay --num-mini-batches 16 --validate-every 25 \
       --reward-form potential --gamma 0.995 --learning-rate 1e-4 --iterations $its --seed $s \
       --init-policy $R16D/e64mb16_gee_s$s/stage1/policy.npz --out runs/s23/${name}_mb16_s$s > runs/s23/${name}_mb16_s$s.log 2>&1
@@ -533,3 +533,19 @@ python reports/navigation/learner/round18/windows.py $R18D/e64mb16_gee_long_s0 $
 multientity compare-runs "GEE, the table's form, 2,000 + 75 its (round 18)=$R18D/e64mb16_gee_long_s0" \
   "GEE, the potential form, 2,000 + 75 its (seed 2 stopped at 1,877)=$R19D/e64mb16_gee_pot_long_s0,$R19D/e64mb16_gee_pot_long_s1,$R19D/unfinished/e64mb16_gee_pot_long_s2/stage1" \
   "GEE, the capped form, stage 1 (2,000 its)=$R19D/e64mb16_gee_cap_long_s0/stage1" --out $R19D/loophole_free_success_rate.md
+
+# ---- part 20 (session 26, runs in runs/s26/; this machine ran about three times slower than session 25's, so
+# no minute figure of this part compares with earlier parts): potential seed 2 finished from round 19's
+# unfinished checkpoint, and the capped form's seeds 1 and 2 (round 19's command)
+R20D=reports/navigation/learner/round20
+cp -r $R19D/unfinished/e64mb16_gee_pot_long_s2 runs/s26/
+multientity train navigation --resume --out runs/s26/e64mb16_gee_pot_long_s2 > runs/s26/e64mb16_gee_pot_long_s2.resume.log 2>&1 &
+for s in 1 2; do
+  nice -n 5 $R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --reward-form capped --seed $s \
+    --out runs/s26/e64mb16_gee_cap_long_s$s > runs/s26/e64mb16_gee_cap_long_s$s.log 2>&1 &
+done
+wait %1
+# (potential seed 2's logs, its stage-1 final and its stage-2 final policy.npz copied to $R20D/e64mb16_gee_pot_long_s2/,
+#  train.log = round 19's log, then the resumed run's)
+python reports/navigation/evaluate_seeds.py $R20D/e64mb16_gee_pot_long_s2/stage1 $R20D/e64mb16_gee_pot_long_s2 \
+  --mean-only > $R20D/pot_long_s2_test.md
