@@ -6,8 +6,8 @@ and random stream from the same seed) and trains N more iterations into ``OUT/st
 with up to three settings changed: the reward form (``--stage2-reward-form``), the
 discount (``--stage2-gamma``) and the learning rate (``--stage2-learning-rate``); every
 other option is stage 1's. The navigation recipe that ships (reports/navigation/learner.md,
-rounds 10 and 11) is the table's reward to climb the terrain curriculum, then the
-potential form, which pays nothing for lingering near a goal, with a longer discount.
+round 20) is 2,000 iterations of the capped reward form, then 75 of the potential form,
+which pays nothing for lingering near a goal, with a longer discount and a lower learning rate.
 
 Each stage folder is an ordinary run (run.json, progress.csv, validation.csv,
 checkpoint.npz, policy.npz, curves). ``OUT/`` gets the two end to end:
@@ -20,7 +20,8 @@ checkpoint.npz, policy.npz, curves). ``OUT/`` gets the two end to end:
 
 So ``compare-runs``, ``reproduce navigation --gee-run`` and ``eval`` read ``OUT/`` as one
 run. ``--resume`` continues whichever stage is unfinished (stage 2 only after stage 1 has
-its final policy); the stages' lengths and stage 2's settings come from ``OUT/run.json``.
+its final policy; a stage with its final policy.npz and no checkpoint counts as finished); the
+stages' lengths and stage 2's settings come from ``OUT/run.json``.
 Stage 2 of this command trains exactly what the separate command
 ``multientity train TASK ... --init-policy OUT/stage1/policy.npz`` with the changed
 options would (tested).
@@ -84,8 +85,19 @@ def check_options(args) -> None:
 
 def _stage_state(folder: pathlib.Path, iterations: int) -> str:
     """'done' (the stage's checkpoint is at its last iteration and its policy.npz is written),
-    'started' (a checkpoint to resume from) or 'new' (no checkpoint yet)."""
+    'started' (a checkpoint to resume from) or 'new' (no checkpoint yet).
+
+    A stage whose checkpoint was removed (the report folders keep policy.npz and the logs only)
+    is 'done' if its policy.npz is at the stage's last iteration; one that is not is a ValueError,
+    since a 'new' stage is cleared and trained again, which would delete that policy."""
     ckpt = folder / "checkpoint.npz"
+    if not ckpt.is_file() and (folder / "policy.npz").is_file():
+        _, spec, _ = load_checkpoint(folder / "policy.npz")
+        if int(spec["iteration"]) >= iterations and (folder / "run.json").is_file():
+            return "done"
+        raise ValueError(f"--resume: {folder} holds a policy.npz at iteration {int(spec['iteration'])} of "
+                         f"{iterations} but no checkpoint.npz to continue from; training the stage again "
+                         f"would delete it (move it away first, or restore the checkpoint)")
     if not ckpt.is_file() or not (folder / "run.json").is_file():
         return "new"
     _, spec, _ = load_checkpoint(ckpt)

@@ -39,7 +39,13 @@ def test_the_capped_forms_budget_is_stored_with_its_stage_only(tmp_path, capsys)
     stage2 = json.loads((out / "stage2" / "run.json").read_text())["env_options"]
     assert stage1["reward_form"] == "capped" and stage1["distance_cap_s"] == 2.0
     assert stage2["reward_form"] == "potential" and "distance_cap_s" not in stage2
-    for bad, msg in ((["--distance-cap-s", "2"], "--distance-cap-s: only with --reward-form capped"),
+    # the capped form is navigation's default, so the budget needs no --reward-form
+    plain = tmp_path / "plain"
+    assert cli.main(["train", "navigation", "--iterations", "1", *BASE, "--distance-cap-s", "2",
+                     "--out", str(plain)]) == 0
+    assert json.loads((plain / "run.json").read_text())["env_options"]["distance_cap_s"] == 2.0
+    for bad, msg in ((["--reward-form", "paper", "--distance-cap-s", "2"],
+                      "--distance-cap-s: only with --reward-form capped"),
                      (["--reward-form", "capped", "--distance-cap-s", "0"], "--distance-cap-s must be > 0")):
         err = _error_line(capsys, ["train", "navigation", "--iterations", "1", *BASE, *bad,
                                    "--out", str(tmp_path / "bad")])
@@ -63,7 +69,7 @@ def test_two_stages_equal_the_two_separate_commands_and_merge_end_to_end(tmp_pat
     assert stage2["env_options"]["reward_form"] == "potential" and stage2["settings"]["gamma"] == 0.995
     assert stage2["settings"]["learning_rate"] == 1e-4
     stage1 = json.loads((out / "stage1" / "run.json").read_text())
-    assert stage1["env_options"]["reward_form"] == "paper" and stage1["settings"]["gamma"] is None
+    assert stage1["env_options"]["reward_form"] == "capped" and stage1["settings"]["gamma"] is None  # the default
     top = json.loads((out / "run.json").read_text())
     assert top["stages"][1]["changed"] == {"reward_form": "potential", "gamma": 0.995, "learning_rate": 1e-4}
     # end to end: stage 2's counters continue stage 1's last row
@@ -125,6 +131,30 @@ def test_a_two_stage_run_resumes_where_it_stopped(tmp_path, capsys):
     assert "--stage2-iterations 5 (the run has 2)" in err
     err = _error_line(capsys, ["train", "navigation", "--resume", "--envs", "5", "--out", str(out)])
     assert "--envs 5 (the run has 2)" in err
+
+def test_resume_keeps_a_finished_stage_whose_checkpoint_was_removed(tmp_path, capsys):
+    """The report folders keep a stage's policy.npz and logs, not its checkpoint: --resume on such a
+    copy trains stage 2 from that policy and leaves it alone; a stage-1 policy short of its last
+    iteration with no checkpoint is a clear error, not a silent restart that deletes it."""
+    out = tmp_path / "run"
+    assert cli.main(["train", "navigation", "--iterations", "2", *BASE, *STAGE2, "--out", str(out)]) == 0
+    (out / "stage1" / "checkpoint.npz").unlink()
+    shutil.rmtree(out / "stage2")
+    (out / "policy.npz").unlink()
+    kept = (out / "stage1" / "policy.npz").read_bytes()
+    assert cli.main(["train", "navigation", "--resume", "--out", str(out)]) == 0
+    assert (out / "stage1" / "policy.npz").read_bytes() == kept
+    assert [r["stage"] for r in _rows(out / "progress.csv")] == ["1", "1", "2", "2"]
+    assert (out / "policy.npz").read_bytes() == (out / "stage2" / "policy.npz").read_bytes()
+    short = tmp_path / "short"
+    assert cli.main(["train", "navigation", "--iterations", "2", *BASE, *STAGE2, "--out", str(short)]) == 0
+    run = json.loads((short / "run.json").read_text())
+    run["stages"][0]["iterations"] = run["settings"]["iterations"] = 3      # as if stopped at 2 of 3
+    (short / "run.json").write_text(json.dumps(run))
+    (short / "stage1" / "checkpoint.npz").unlink()
+    err = _error_line(capsys, ["train", "navigation", "--resume", "--out", str(short)])
+    assert "holds a policy.npz at iteration 2 of 3 but no checkpoint.npz" in err
+    assert (short / "stage1" / "policy.npz").is_file()
 
 
 @pytest.mark.parametrize("extra, message", [
