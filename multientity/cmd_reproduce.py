@@ -74,6 +74,10 @@ def _navigation_arguments(parser):
     parser.add_argument("--seed-runs", default=str(ROOT / "reports" / "navigation" / "seed_runs_stage2"),
                         help="folder of training runs <encoder>_s<seed>/, each with its final policy.npz, for the "
                              "seed spread ('' skips it)")
+    parser.add_argument("--concat-seed-runs", default=None,
+                        help="the concatenation runs' folder, when it is not --seed-runs (the shipped report: the "
+                             "GEE recipe's seeds in reports/navigation/seed_runs_capped, concatenation's in "
+                             "reports/navigation/seed_runs_stage2)")
     parser.add_argument("--out", default=None,
                         help="report folder (default runs/reproduce_navigation; the shipped reports: --update-reports)")
     parser.add_argument("--update-reports", action="store_true",
@@ -245,14 +249,21 @@ def _cross_corridor_section(args, cc, results):
 SPREAD_SETTINGS = (("cross-corridor test", "cross_corridor", 4, 3, None), ("demo setting", "open", 3, DEMO_GOALS, 0))
 
 
+def _seed_run_folders(args) -> dict:
+    """{encoder: folder of its seed runs, or None}: --seed-runs, concatenation's --concat-seed-runs if given."""
+    concat = getattr(args, "concat_seed_runs", None)
+    return {"gee": args.seed_runs or None, "concat": (concat if concat is not None else args.seed_runs) or None}
+
+
 def _seed_runs(args):
-    """{encoder: [(run folder, policy.npz)]} under --seed-runs (<encoder>_s<seed>/policy.npz), sorted; the
-    folder of --gee-run may hold no policy.npz: the shipped --gee checkpoint is its final one."""
-    root = pathlib.Path(args.seed_runs) if args.seed_runs else None
-    if root is None or not root.is_dir():
-        return {}
+    """{encoder: [(run folder, policy.npz)]} under --seed-runs (<encoder>_s<seed>/policy.npz; concatenation's
+    under --concat-seed-runs if given), sorted; the folder of --gee-run (--concat-run) may hold no
+    policy.npz: the shipped --gee (--concat) checkpoint is its final one."""
     runs = {}
-    for name in ("gee", "concat"):
+    for name, folder in _seed_run_folders(args).items():
+        root = pathlib.Path(folder) if folder else None
+        if root is None or not root.is_dir():
+            continue
         shipped = getattr(args, f"{name}_run", None)
         found = []
         for d in sorted(p for p in root.glob(f"{name}_s*") if p.is_dir()):
@@ -288,8 +299,12 @@ def _seed_spread(args):
 def _seed_spread_section(args, spread):
     if not spread:
         return []
+    folders = {name: checkout_relative(f) for name, f in _seed_run_folders(args).items() if name in spread}
+    where = (f"`{next(iter(folders.values()))}`" if len(set(folders.values())) == 1 else
+             " and ".join(f"`{f}` ({ {'gee': 'GEE', 'concat': 'concatenation'}[name]})"
+                         for name, f in folders.items()))
     L = ["", "## Seed spread: every run's final checkpoint", "",
-         f"Each training run in `{checkout_relative(args.seed_runs)}` (a folder per seed, its final "
+         f"Each training run in {where} (a folder per seed, its final "
          "`policy.npz`: no snapshot chosen; the folder's README says which recipe), "
          "Beta-mean actions. The cross-corridor column uses the test episodes above; the demo "
          f"setting is 3 robots and 5 goals on open terrain, episodes 0 + k as `multientity demo --episodes "

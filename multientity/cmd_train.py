@@ -1,18 +1,20 @@
 """``multientity train TASK``: train a shared Beta-PPO policy with the GEE (or
 the concatenation ablation) on a batch of simulated environments.
 
-    # the recipe of the shipped navigation policies (settings: reports/navigation/<encoder>_run.json),
-    # (the table's reward, bootstrapped time-outs, no normalisation: the defaults):
+    # a short run (the defaults: the capped reward form, bootstrapped time-outs, no normalisation)
     multientity train navigation --encoder gee --iterations 400 --seed 0 --out runs/navigation_gee
     multientity train navigation --encoder gee --validate-every 200 --seed 1 --out runs/nav_s1   # with validation
     multientity train centroid --encoder gee --iterations 1000 --seed 0 --schedule linear --learning-rate 3e-4 \
         --reward-scale collision=-50 --time-limit 15 --collision-margin 0.4 --collision-shape ramp \
         --out runs/centroid_gee                                                 # the shipped centroid policy
     multientity train navigation --out runs/navigation_gee --resume --iterations 3000   # continue a run
-    # the shipped navigation recipe in two stages, one command (multientity/two_stage.py):
-    multientity train navigation --encoder gee --validate-every 100 --schedule linear --learning-rate 3e-4 \
-        --curriculum-replay --stage2-iterations 300 --stage2-reward-form potential --stage2-gamma 0.995 \
-        --stage2-learning-rate 1e-4 --out runs/navigation_two_stage
+    # the shipped GEE navigation recipe, two stages in one command (multientity/two_stage.py;
+    # reports/navigation/seed_runs_capped/README.md):
+    multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic \
+        --shaping-target matching --envs 64 --num-mini-batches 16 --iterations 2000 --schedule linear \
+        --learning-rate 3e-4 --curriculum-replay --validate-every 50 --stage2-iterations 75 \
+        --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4 --seed 0 \
+        --out runs/navigation_two_stage
 
 Checkpoints trained before the trainer sampled actions for live agent slots
 only (git history: up to commit 01de6db; e.g. the run in
@@ -164,13 +166,13 @@ def add_arguments(parser):
                              "cost, the default) or 'ramp' (its cost grows linearly from 0 at 1.6 m + the margin "
                              "to the full cost at 1.6 m; needs --collision-margin > 0; training only)")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
-                        help="navigation or packing reward: 'paper' (the table's terms; navigation's default, packing's is "
-                             "'potential'); 'potential', "
+                        help="navigation or packing reward: 'paper' (the table's terms, with their pay for lingering near a "
+                             "goal); 'potential', "
                              "'offset' or 'complete' (the same terms without the reward for lingering near "
                              "unreached goals: as potential differences, minus their maximum, or with success "
                              "paying the discounted rest of their maximum; sim/navigation_reward.py); navigation "
                              "also 'capped' (the table's wage, at most --distance-cap-s seconds' worth per goal, "
-                             "the rest paid on touching it)")
+                             "the rest paid on touching it; navigation's default; packing's is 'potential')")
     parser.add_argument("--distance-cap-s", type=float, default=None, metavar="S",
                         help="navigation, --reward-form capped: each goal's budget of distance pay, in seconds "
                              "at the goal (default 1.0)")
@@ -351,6 +353,11 @@ def cross_corridor_validation(env_options: dict, episodes: int, seed: int):
     return validate
 
 
+# The default reward of `multientity train navigation`: the table's distance wage, at most 1 s of it per goal, the
+# rest paid at the touch (sim/navigation_reward.py). The table's own form ("paper") pays for hovering near a goal and
+# a long run learns to (reports/navigation/learner.md, rounds 18-20); it stays one flag away, --reward-form paper.
+NAVIGATION_REWARD_FORM = "capped"
+
 # Options that define a run: on --resume they come from its run.json, and giving a
 # different value is an error (everything else -- iterations, minutes, checkpointing,
 # validation -- may change between the pieces of a run).
@@ -430,6 +437,10 @@ def interrupted(args) -> str:
 
 def run(args) -> int:
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.encoder}")
+    if args.task == "navigation" and args.reward_form is None and not args.resume:
+        # written into run.json's settings, so a run says which form it trained with; a resumed run keeps its
+        # own (one whose settings name none dates from when the table's form, "paper", was the default)
+        args.reward_form = NAVIGATION_REWARD_FORM
     if args.distance_cap_s is not None and "capped" not in (args.reward_form, args.stage2_reward_form):
         raise ValueError("--distance-cap-s: only with --reward-form capped (or --stage2-reward-form capped)")
     if args.distance_cap_s is not None and not args.distance_cap_s > 0:
@@ -489,7 +500,7 @@ def run_one_stage(args) -> int:
               + (f" (iterations {start + 1}-{done} of progress.csv are replayed)" if done > start else ""))
     env_options = env_options_from_args(args)
     if args.task == "navigation":
-        env_options.setdefault("reward_form", "paper")          # stored, so evaluation rebuilds the same reward
+        env_options.setdefault("reward_form", "paper")          # (a resumed run from before the default changed)
         env_options.setdefault("reward_gamma", args.gamma if args.gamma is not None else PPOConfig.gamma)
     if args.task == "packing":
         # the potential form: loophole-free, and it learns (three seeds in reports/packing/README.md);

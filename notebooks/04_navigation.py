@@ -71,17 +71,25 @@ def check(name, ok, detail=""):
 # CSV log, learning curves and checkpoints. The shipped policies came from
 #
 # ```
-# multientity train navigation --encoder gee    --terrain curriculum --shaping-metric geodesic \
-#     --shaping-target matching --iterations 2000 --schedule linear --learning-rate 3e-4 \
-#     --curriculum-replay --validate-every 100 --seed 0
-# multientity train navigation --encoder concat --terrain curriculum --shaping-metric geodesic \
+# multientity train navigation --encoder gee --terrain curriculum --shaping-metric geodesic \
 #     --shaping-target matching --iterations 2000 --envs 64 --num-mini-batches 16 \
-#     --schedule linear --learning-rate 3e-4 --curriculum-replay --validate-every 50 --seed 0
+#     --schedule linear --learning-rate 3e-4 --curriculum-replay --validate-every 50 \
+#     --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 \
+#     --stage2-learning-rate 1e-4 --seed 0
+# multientity train navigation --reward-form paper --encoder concat --terrain curriculum \
+#     --shaping-metric geodesic --shaping-target matching --iterations 2000 --envs 64 \
+#     --num-mini-batches 16 --schedule linear --learning-rate 3e-4 --curriculum-replay \
+#     --validate-every 50 --seed 0
 # ```
 #
-# (the GEE policy is the final checkpoint of a second stage of 300 iterations
-# from that run's final policy, the concatenation policy that run's final
-# checkpoint; `reports/navigation.md` says how each was trained).
+# The GEE policy is the final checkpoint of the first command's second stage;
+# the concatenation policy is the second command's final checkpoint
+# (`reports/navigation.md` says how each was trained). The GEE's first stage
+# trains in the default reward form, `capped`: the paper's distance wage, at
+# most 1 s of it per goal, the rest paid when the goal is touched. The
+# paper's table as written (`--reward-form paper`, the concatenation run's)
+# pays for hovering near a goal, and a long GEE run learns to
+# (`reports/navigation/learner.md`, rounds 18-20).
 #
 # Here: open terrain, a budget of seconds (minutes outside CI).
 
@@ -131,14 +139,15 @@ import csv
 import matplotlib.pyplot as plt
 
 # The training logs shipped beside the reports. The GEE policy was trained in
-# two stages: 2,000 iterations of the table's reward (this log), then 300 of
-# the potential form with a discount of 0.995 from that run's final policy
-# (reports/navigation/seed_runs_stage2/gee_s0/). It is stage 2's final
-# checkpoint, so its spec below counts stage 2's iterations only. The
-# concatenation policy is the final checkpoint of one stage of 2,000
-# iterations with 64 envs (20 M agent-steps, four times the GEE's stage 1):
-# with less, it never succeeded (reports/navigation/learner.md, round 18).
-LOGS = {"gee": ROOT / "reports" / "navigation" / "seed_runs" / "gee_s0" / "progress.csv",
+# two stages in one command: 2,000 iterations of the capped reward form, then
+# 75 of the potential form with a discount of 0.995 from that stage's final
+# policy; this log holds both. It is stage 2's final checkpoint, so its spec
+# below counts stage 2's iterations only. The concatenation policy is the
+# final checkpoint of one stage of 2,000 iterations of the table's reward
+# with the same batch shape (20 M agent-steps): with a quarter of that it
+# never succeeded (reports/navigation/learner.md, round 18). The two runs
+# shared their machines differently, so their minutes do not compare.
+LOGS = {"gee": ROOT / "reports" / "navigation" / "seed_runs_capped" / "gee_s0" / "progress.csv",
         "concat": ROOT / "reports" / "navigation" / "seed_runs_stage2" / "concat_s0" / "progress.csv"}
 fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
 for name, log in LOGS.items():

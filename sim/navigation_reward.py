@@ -77,15 +77,16 @@ In the potential, offset and complete forms every other term is already a
 one-off or <= 0, and in the capped form the one wage left (``motion``) is worth
 less than the termination bonus, so with time-outs treated as terminal, ending
 an episode by success is worth more than any way of lingering, for any time
-left (``tests/test_sim_navigation.py`` checks each form). None is the default: trained with the first three, the
-recipe of the shipped policy learned far more slowly (0-4 % cross-corridor
-validation after 200-400 iterations where the table's form had 62-92 %,
-``reports/navigation/learner.md``), so the table's form stays the default
-until a loophole-free reward learns at least as well. With 64 envs and 16
-minibatches the potential form learns later than the table's (first 90 %
-validation at 4.5-5.5 M agent-steps against 2.5 M) but holds to 20 M, where
-the table's form learns the loophole (two seeds against one, the same
-report, round 19).
+left (``tests/test_sim_navigation.py`` checks each form). The environment's
+default stays the table as written. With 16 envs, the first three forms
+learned far more slowly than the table's (0-4 % cross-corridor validation
+after 200-400 iterations where the table's form had 62-92 %,
+``reports/navigation/learner.md``). With 64 envs and 16 minibatches the
+potential form learns later than the table's (first 90 % validation at
+4.0-5.5 M agent-steps against 2.5 M) but holds to 20 M, where the table's
+form learns the loophole; the capped form learns as early as the table's
+(1.5-2.0 M, three seeds) and holds too (rounds 19-20), so it is the
+default of ``multientity train navigation`` (``multientity/cmd_train.py``).
 
 ``time`` [0, off by default; per second, e.g. ``--reward-scale time=-1``]: ``dt`` every
 decision, in every form; with a negative scale each second the episode runs costs the same,

@@ -516,6 +516,47 @@ def test_resume_refuses_a_new_option_the_older_run_never_had(tmp_path, capsys):
     capsys.readouterr()
 
 
+def test_navigations_default_reward_is_the_capped_form_and_an_older_run_resumes_in_the_tables(tmp_path, capsys):
+    """Without --reward-form, navigation trains in the capped form and says so in run.json's settings
+    and env options (evaluation rebuilds the reward from the latter); a run from when the table's form
+    was the default (its settings name no form) resumes in the table's form, not the new default."""
+    small = ["--envs", "2", "--steps-per-env", "8", "--num-mini-batches", "2", "--num-learning-epochs", "1",
+             "--robots", "1", "--goals", "1"]
+    new, old = tmp_path / "new", tmp_path / "old"
+    assert cli.main(["train", "navigation", "--iterations", "1", *small, "--out", str(new)]) == 0
+    meta = json.loads((new / "run.json").read_text())
+    assert meta["settings"]["reward_form"] == "capped" and meta["env_options"]["reward_form"] == "capped"
+    assert load_policy(new / "policy.npz").spec["extra"]["env_options"]["reward_form"] == "capped"
+    assert cli.main(["train", "navigation", "--iterations", "1", *small, "--reward-form", "paper",
+                     "--out", str(old)]) == 0
+    meta = json.loads((old / "run.json").read_text())
+    meta["settings"]["reward_form"] = None                 # as an omitted flag was stored before the change
+    (old / "run.json").write_text(json.dumps(meta))
+    assert cli.main(["train", "navigation", "--iterations", "2", "--resume", "--out", str(old)]) == 0
+    assert load_policy(old / "policy.npz").spec["extra"]["env_options"]["reward_form"] == "paper"
+    capsys.readouterr()
+
+
+def test_reproduce_navigation_takes_the_concatenation_seeds_from_their_own_folder(tmp_path):
+    """--concat-seed-runs: the concatenation runs of the seed spread come from there, the GEE's from
+    --seed-runs, and the section names both folders; without it, both come from --seed-runs."""
+    from multientity import cmd_reproduce
+    gee_seeds, concat_seeds = tmp_path / "gee_seeds", tmp_path / "concat_seeds"
+    for folder, run in ((gee_seeds, "gee_s0"), (gee_seeds, "concat_s7"), (concat_seeds, "concat_s1"),
+                        (concat_seeds, "gee_s9")):
+        (folder / run).mkdir(parents=True)
+        (folder / run / "policy.npz").write_bytes(b"")            # only listed here, never loaded
+    argv = ["reproduce", "navigation", "--seed-runs", str(gee_seeds)]
+    args = cli.build_parser().parse_args(argv + ["--concat-seed-runs", str(concat_seeds)])
+    runs = cmd_reproduce._seed_runs(args)
+    assert [r for r, _ in runs["gee"]] == ["gee_s0"] and [r for r, _ in runs["concat"]] == ["concat_s1"]
+    text = "\n".join(cmd_reproduce._seed_spread_section(args, {"gee": {}, "concat": {}}))
+    assert f"`{gee_seeds}` (GEE) and `{concat_seeds}` (concatenation)" in text
+    runs = cmd_reproduce._seed_runs(cli.build_parser().parse_args(argv))
+    assert [r for r, _ in runs["concat"]] == ["concat_s7"]
+    assert cmd_reproduce._seed_runs(cli.build_parser().parse_args(argv + ["--concat-seed-runs", ""])).keys() == {"gee"}
+
+
 def test_reproduce_navigation_says_when_the_shipped_run_started_from_another_policy(tmp_path):
     """A two-stage recipe: the "Time to train" row reads the second stage's log only, so the section
     says which policy that run started from; a run from a fresh init gets no such line."""

@@ -549,3 +549,34 @@ wait %1
 #  train.log = round 19's log, then the resumed run's)
 python reports/navigation/evaluate_seeds.py $R20D/e64mb16_gee_pot_long_s2/stage1 $R20D/e64mb16_gee_pot_long_s2 \
   --mean-only > $R20D/pot_long_s2_test.md
+# (session 26's machine was shut down before its capped runs finished, and runs/ went with it; session 27
+#  ran the same two commands again, on a machine as fast as session 25's, side by side on its 2 cores:)
+for s in 1 2; do
+  nice -n 5 $R16 --iterations 2000 --validate-every 50 --encoder gee --num-mini-batches 16 --reward-form capped --seed $s \
+    --out runs/s27/e64mb16_gee_cap_long_s$s > runs/s27/e64mb16_gee_cap_long_s$s.log 2>&1 &
+done; wait
+# capped seed 0's stage 2 (round 19 stopped it after 5 iterations), run again from stage 1's final policy:
+cp -r $R19D/e64mb16_gee_cap_long_s0 runs/s27/
+multientity train navigation --resume --out runs/s27/e64mb16_gee_cap_long_s0 > runs/s27/e64mb16_gee_cap_long_s0.stage2.log 2>&1
+# (each capped run's merged logs, stage1/ (seeds 1, 2) and stage2/ logs and final policy.npz copied to
+#  reports/navigation/seed_runs_capped/gee_sN/, train.log = the command's output; seed 0's final policy.npz is
+#  checkpoints/navigation_gee.npz, and the policy shipped before it moved to seed_runs_stage2/gee_s0/policy.npz)
+SR=reports/navigation/seed_runs_capped
+python reports/navigation/evaluate_seeds.py $SR/gee_s1/stage1 $SR/gee_s2/stage1 $SR/gee_s1 $SR/gee_s2 \
+  --mean-only > $R20D/cap_long_s12_test.md
+python reports/navigation/evaluate_seeds.py checkpoints/navigation_gee.npz --mean-only > $R20D/cap_long_s0_stage2_test.md
+python reports/navigation/learner/round18/windows.py $R19D/e64mb16_gee_cap_long_s0 $SR/gee_s1 $SR/gee_s2 \
+  --window 250 > $R20D/windows_cap_long.md
+python reports/navigation/learner/round18/windows.py $R20D/e64mb16_gee_pot_long_s2 --window 250 > $R20D/windows_pot_long_s2.md
+multientity compare-runs "GEE, the table's form, 2,000 + 75 its (round 18)=$R18D/e64mb16_gee_long_s0" \
+  "GEE, the potential form, 2,000 + 75 its (rounds 19-20)=$R19D/e64mb16_gee_pot_long_s0,$R19D/e64mb16_gee_pot_long_s1,$R20D/e64mb16_gee_pot_long_s2" \
+  "GEE, the capped form, 2,000 + 75 its (rounds 19-20)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" --out $R20D/loophole_free_success_rate.md
+# the report of the shipped pair (GEE: capped seed 0; concatenation: round 17's table's-form seed 0):
+multientity reproduce navigation --update-reports --gee-run $SR/gee_s0 --concat-run reports/navigation/seed_runs_stage2/concat_s0 \
+  --seed-runs $SR --concat-seed-runs reports/navigation/seed_runs_stage2
+multientity demo --episodes 100 --no-gif
+# concatenation with the capped form and the same budget (started beside the runs above, at nice 10 at first):
+for s in 0 1; do
+  nice -n 5 $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --reward-form capped --seed $s \
+    --out runs/s27/e64mb16_concat_cap_long_s$s > runs/s27/e64mb16_concat_cap_long_s$s.log 2>&1 &
+done; wait
