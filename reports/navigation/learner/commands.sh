@@ -575,8 +575,17 @@ multientity compare-runs "GEE, the table's form, 2,000 + 75 its (round 18)=$R18D
 multientity reproduce navigation --update-reports --gee-run $SR/gee_s0 --concat-run reports/navigation/seed_runs_stage2/concat_s0 \
   --seed-runs $SR --concat-seed-runs reports/navigation/seed_runs_stage2
 multientity demo --episodes 100 --no-gif
-# concatenation with the capped form and the same budget (started beside the runs above, at nice 10 at first):
+# concatenation with the capped form and the same budget (seed 0 started 20 min after the GEE runs, at nice 10,
+# reniced to 5 when they ended; seed 1 started then, at nice 5, and was reniced to 15 after 10 minutes, so that
+# seed 0 would finish in the session; seed 1 was stopped with SIGTERM at iteration 1,100):
 for s in 0 1; do
   nice -n 5 $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --reward-form capped --seed $s \
     --out runs/s27/e64mb16_concat_cap_long_s$s > runs/s27/e64mb16_concat_cap_long_s$s.log 2>&1 &
 done; wait
+# (seed 0's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to
+#  $R20D/e64mb16_concat_cap_long_s0/; seed 1's logs and stage1/checkpoint.npz to $R20D/unfinished/ -- to finish it,
+#  copy that folder to runs/ and run `multientity train navigation --resume --out runs/<copy>`)
+python reports/navigation/evaluate_seeds.py $R20D/e64mb16_concat_cap_long_s0/stage1 $R20D/e64mb16_concat_cap_long_s0 \
+  --mean-only --settings "cross-corridor test" > $R20D/concat_cap_long_s0_test.md
+python reports/navigation/learner/round18/windows.py $R17D/e64mb16_concat_long_s0 $R20D/e64mb16_concat_cap_long_s0 \
+  --window 250 > $R20D/windows_concat_cap_long.md
