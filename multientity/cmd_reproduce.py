@@ -301,8 +301,7 @@ def _seed_spread_section(args, spread):
         return []
     folders = {name: checkout_relative(f) for name, f in _seed_run_folders(args).items() if name in spread}
     where = (f"`{next(iter(folders.values()))}`" if len(set(folders.values())) == 1 else
-             " and ".join(f"`{f}` ({ {'gee': 'GEE', 'concat': 'concatenation'}[name]})"
-                         for name, f in folders.items()))
+             " and ".join(f"`{f}` ({NAMES[name].removesuffix(' policy')})" for name, f in folders.items()))
     L = ["", "## Seed spread: every run's final checkpoint", "",
          f"Each training run in {where} (a folder per seed, its final "
          "`policy.npz`: no snapshot chosen; the folder's README says which recipe), "

@@ -132,6 +132,7 @@ def test_a_two_stage_run_resumes_where_it_stopped(tmp_path, capsys):
     err = _error_line(capsys, ["train", "navigation", "--resume", "--envs", "5", "--out", str(out)])
     assert "--envs 5 (the run has 2)" in err
 
+
 def test_resume_keeps_a_finished_stage_whose_checkpoint_was_removed(tmp_path, capsys):
     """The report folders keep a stage's policy.npz and logs, not its checkpoint: --resume on such a
     copy trains stage 2 from that policy and leaves it alone; a stage-1 policy short of its last
