@@ -589,3 +589,14 @@ python reports/navigation/evaluate_seeds.py $R20D/e64mb16_concat_cap_long_s0/sta
   --mean-only --settings "cross-corridor test" > $R20D/concat_cap_long_s0_test.md
 python reports/navigation/learner/round18/windows.py $R17D/e64mb16_concat_long_s0 $R20D/e64mb16_concat_cap_long_s0 \
   --window 250 > $R20D/windows_concat_cap_long.md
+
+# ---- part 21 (session 28, runs in runs/s28/) ----
+R21D=reports/navigation/learner/round21
+# where the completion time goes (tested helpers: tests/test_completion_gap.py); ~10 min each on one core
+SR=reports/navigation/seed_runs_capped
+python reports/navigation/completion_gap.py checkpoints/navigation_gee.npz $SR/gee_s1 $SR/gee_s2 --episodes 100 \
+  --figure $R21D/completion_gap_paths.png > $R21D/completion_gap.md
+python reports/navigation/completion_gap.py checkpoints/navigation_gee.npz --robots 8 --episodes 100 \
+  > $R21D/completion_gap_8_robots.md
+python reports/navigation/completion_gap.py reports/navigation/seed_runs_stage2/gee_s0 reports/navigation/seed_runs_stage2/gee_s1 \
+  reports/navigation/seed_runs_stage2/gee_s2 --episodes 100 > $R21D/completion_gap_previous_recipe.md
