@@ -600,3 +600,28 @@ python reports/navigation/completion_gap.py checkpoints/navigation_gee.npz --rob
   > $R21D/completion_gap_8_robots.md
 python reports/navigation/completion_gap.py reports/navigation/seed_runs_stage2/gee_s0 reports/navigation/seed_runs_stage2/gee_s1 \
   reports/navigation/seed_runs_stage2/gee_s2 --episodes 100 > $R21D/completion_gap_previous_recipe.md
+# concatenation with the capped form: seed 1 finished from round 20's checkpoint (iteration 1,100), seed 2 from the
+# start (round 20's command); three other runs shared the 2 cores with them, so their minutes compare with nothing
+cp -r $R20D/unfinished/e64mb16_concat_cap_long_s1 runs/s28/
+nice -n 5 multientity train navigation --resume --out runs/s28/e64mb16_concat_cap_long_s1 \
+  > runs/s28/e64mb16_concat_cap_long_s1.resume.log 2>&1 &
+nice -n 5 $R16 --iterations 2000 --validate-every 50 --encoder concat --num-mini-batches 16 --reward-form capped --seed 2 \
+  --out runs/s28/e64mb16_concat_cap_long_s2 > runs/s28/e64mb16_concat_cap_long_s2.log 2>&1 &
+# the capped form with round 16 (b)'s 5 M budget (500 + 75 its; seed 0 beside the two runs above, seeds 1 and 2 each
+# started when a run ended)
+for s in 0 1 2; do
+  nice -n 5 $R16 --encoder gee --num-mini-batches 16 --reward-form capped --seed $s \
+    --out runs/s28/e64mb16_gee_cap_s$s > runs/s28/e64mb16_gee_cap_s$s.log 2>&1
+done
+# (each run's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R21D/<run>/;
+#  concatenation seed 1's train.log = round 20's log, then the resumed run's)
+python reports/navigation/evaluate_seeds.py $R21D/e64mb16_concat_cap_long_s1/stage1 $R21D/e64mb16_concat_cap_long_s1 \
+  --mean-only --settings "cross-corridor test" > $R21D/concat_cap_long_s1_test.md
+for s in 0 1 2; do   # (run on the runs/s28 folders, as the tables name them; $R21D holds byte-identical copies of their policies)
+  python reports/navigation/evaluate_seeds.py runs/s28/e64mb16_gee_cap_s$s/stage1 runs/s28/e64mb16_gee_cap_s$s \
+    --mean-only > $R21D/cap_s${s}_test.md
+done
+multientity compare-runs "GEE, capped, 2,000 + 75 its (rounds 19-20)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" \
+  "GEE, capped, 500 + 75 its (round 21)=$R21D/e64mb16_gee_cap_s0,$R21D/e64mb16_gee_cap_s1,$R21D/e64mb16_gee_cap_s2" \
+  "GEE, the table's form, 500 + 75 its (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" \
+  --every-minutes 5 --out $R21D/capped_budgets_success_rate.md
