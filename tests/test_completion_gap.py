@@ -21,7 +21,8 @@ def test_region_names_the_four_rooms_the_centre_and_the_corridor_arms(point, nam
 
 def line(*corners, n=20):
     """A path through the given corners (m), n points per leg."""
-    return np.vstack([np.linspace(a, b, n) for a, b in zip(np.array(corners[:-1], float), np.array(corners[1:], float))])
+    corners = np.array(corners, float)
+    return np.vstack([np.linspace(a, b, n) for a, b in zip(corners[:-1], corners[1:])])
 
 
 def test_route_tells_the_centre_from_a_neighbour_room_and_an_arm():

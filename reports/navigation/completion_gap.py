@@ -125,6 +125,11 @@ def play(env, agent, seed):
             return info, np.array(pos), np.array(speeds), reach_t, by
 
 
+def mean(xs):
+    """The mean of ``xs``, nan for none (an agent with no successful episode)."""
+    return float(np.mean(xs)) if len(xs) else float("nan")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("policies", nargs="+", help="training folders (their policy.npz) or .npz files")
@@ -145,6 +150,8 @@ def main():
         agents.append((f"`{path}`", policy, dict(opts, shaping=False)))
     agents.append(("privileged grid planner", "grid", agents[0][2]))
     fig_eps = [int(x) for x in args.figure_episodes.split(",")] if args.figure else []
+    if any(not 0 <= k < args.episodes for k in fig_eps):
+        raise SystemExit(f"--figure-episodes must lie in 0..{args.episodes - 1} (--episodes {args.episodes})")
     drawn = {}
 
     print(f"Cross-corridor test, {args.robots} robots, 3 goals, episodes {args.seed} + k for k < {args.episodes}, "
@@ -187,13 +194,13 @@ def main():
             how = "via a neighbour room" if how.startswith("via") else how
             routes[how] = routes.get(how, 0) + 1
         reach = np.mean(sorted_reach, 0) if sorted_reach else [np.nan] * 3
-        print(f"| {label} | {ok}/{args.episodes} | {np.mean(times) if times else float('nan'):.1f} | "
+        print(f"| {label} | {ok}/{args.episodes} | {mean(times):.1f} | "
               f"{np.mean(speeds):.2f} | {' / '.join(f'{x:.1f}' for x in reach)} | "
-              f"{np.mean(diag_t) if diag_t else float('nan'):.1f} | "
+              f"{mean(diag_t):.1f} | "
               f"{routes.get('centre', 0)} / {routes.get('via a neighbour room', 0)} / "
               f"{sum(v for r, v in routes.items() if r not in ('centre', 'via a neighbour room'))} | "
-              f"{np.mean(ratios) if ratios else float('nan'):.2f} | "
-              f"{np.mean(short) if short else float('nan'):.1f} / {np.mean(short_closed) if short else float('nan'):.1f} | "
+              f"{mean(ratios):.2f} | "
+              f"{mean(short):.1f} / {mean(short_closed):.1f} | "
               f"{' / '.join(f'{x:.2f}' for x in np.nanmean(rates, 0)) if rates else 'nan'} | "
               f"{escorts}/{ok} |", flush=True)
     if args.figure:

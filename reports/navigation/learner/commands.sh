@@ -625,3 +625,14 @@ multientity compare-runs "GEE, capped, 2,000 + 75 its (rounds 19-20)=$SR/gee_s0,
   "GEE, capped, 500 + 75 its (round 21)=$R21D/e64mb16_gee_cap_s0,$R21D/e64mb16_gee_cap_s1,$R21D/e64mb16_gee_cap_s2" \
   "GEE, the table's form, 500 + 75 its (round 16 b)=$R16D/e64mb16_gee_s0,$R16D/e64mb16_gee_s1,$R16D/e64mb16_gee_s2" \
   --every-minutes 5 --out $R21D/capped_budgets_success_rate.md
+# (concatenation seed 2's merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to
+#  $R21D/e64mb16_concat_cap_long_s2/, train.log = the command's output)
+python reports/navigation/evaluate_seeds.py $R21D/e64mb16_concat_cap_long_s2/stage1 $R21D/e64mb16_concat_cap_long_s2 \
+  --mean-only --settings "cross-corridor test" > $R21D/concat_cap_long_s2_test.md
+SS=reports/navigation/seed_runs_stage2
+python reports/navigation/learner/round18/windows.py $SS/concat_s0 $SS/concat_s1 $SS/concat_s2 \
+  $R20D/e64mb16_concat_cap_long_s0 $R21D/e64mb16_concat_cap_long_s1 $R21D/e64mb16_concat_cap_long_s2 \
+  --window 250 > $R21D/windows_concat_cap_long.md
+# the report regenerated with round 21's observations text (same policies and command as part 20)
+multientity reproduce navigation --update-reports --gee-run $SR/gee_s0 --concat-run $SS/concat_s0 \
+  --seed-runs $SR --concat-seed-runs $SS
