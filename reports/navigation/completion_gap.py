@@ -60,8 +60,9 @@ def regions_visited(path):
 
 def route(path, start_room="bottom-right", target_room="top-left"):
     """How a path from ``start_room`` first gets to ``target_room``: ``"centre"`` if it crosses the centre
-    square and enters no other room before, ``"via <room>"`` if it enters another room first, else
-    ``"other"`` (an arm only, or it never gets there)."""
+    square and enters no other room before, ``"via <room>"`` if it enters another room first,
+    ``"other"`` if it gets there along an arm only, ``"never"`` if it does not get there. ``path (T, 2)`` m,
+    world frame."""
     seq = regions_visited(path)
     if target_room not in seq:
         return "never"
@@ -102,13 +103,16 @@ def progress_per_metre(geodesic_m, path, t1):
 
 
 def visits_other_goal(path, goals, goal, radius_m=2.0):
-    """Whether the path ``(T, 2)`` m comes within ``radius_m`` of a goal other than ``goal``."""
+    """Whether the path ``(T, 2)`` m comes within ``radius_m`` of a goal other than index ``goal`` of
+    ``goals (G, 2)`` m (world frame)."""
     others = np.delete(np.asarray(goals), goal, axis=0)
     return bool((np.linalg.norm(path[:, None] - others[None], axis=2) < radius_m).any())
 
 
 def play(env, agent, seed):
-    """One episode: ``(info, positions (T + 1, R, 2) m, speeds (T, R) m/s, reach_t (G,) s, reached_by (G,))``."""
+    """One episode of ``agent`` from ``env.reset(seed=seed)``, Beta-mean actions: ``(info, positions (T + 1, R, 2)
+    m (world frame, before the first decision and after each), speeds (T, R) m/s, reach_t (G,) s (when each goal
+    was reached, nan if never), reached_by (G,) int (the robot nearest the goal then, -1 if never))``."""
     obs = env.reset(seed=seed)
     G = env.n_goals
     pos, speeds = [env.world.robot_pos.copy()], []
