@@ -165,6 +165,9 @@ def add_arguments(parser):
                         help="centroid: 'step' (a robot within 1.6 m + --collision-margin pays the full collision "
                              "cost, the default) or 'ramp' (its cost grows linearly from 0 at 1.6 m + the margin "
                              "to the full cost at 1.6 m; needs --collision-margin > 0; training only)")
+    parser.add_argument("--comm-radius", type=float, default=None, metavar="M",
+                        help="centroid, navigation, packing: each robot sees only the neighbours within M m "
+                             "(the others are masked); stored in the policy, so eval and compare-mpc use it too")
     parser.add_argument("--reward-form", choices=REWARD_FORMS, default=None,
                         help="navigation or packing reward: 'paper' (the table's terms, with their pay for lingering near a "
                              "goal); 'potential', "
@@ -252,6 +255,8 @@ def env_options_from_args(args) -> dict:
         opts["collision_shape"] = args.collision_shape
     if args.task == "centroid" and getattr(args, "time_limit", None) is not None:
         opts["time_limit_s"] = float(args.time_limit)
+    if args.task in ("navigation", "centroid", "packing") and getattr(args, "comm_radius", None) is not None:
+        opts["comm_radius"] = float(args.comm_radius)     # the env checks it (a finite number > 0)
     if args.task in ("navigation", "centroid"):
         scales = _reward_scales(getattr(args, "reward_scale", None))
         if scales:
@@ -364,8 +369,8 @@ NAVIGATION_REWARD_FORM = "capped"
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
                 "shaping_metric", "shaping_target", "reward_scale", "reward_form", "distance_cap_s", "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
-                "collision_shape", "time_limit", "dtype", "seed", "opponents", "opponent", "unaware", "ball_shaping",
-                "ball_shaping_point", "ball_features", "field_edge", "pool_size",
+                "collision_shape", "time_limit", "comm_radius", "dtype", "seed", "opponents", "opponent", "unaware",
+                "ball_shaping", "ball_shaping_point", "ball_features", "field_edge", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
                 "init_policy", "init_pad_entity_inputs") + tuple(
@@ -475,6 +480,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--collision-shape: only for centroid")
     if args.time_limit is not None and args.task != "centroid":
         raise ValueError("--time-limit: only for centroid")
+    if args.comm_radius is not None and args.task == "soccer":
+        raise ValueError("--comm-radius: only for centroid, navigation and packing")
     if args.ball_features and args.task != "soccer":
         raise ValueError("--ball-features: only for soccer")
     if args.field_edge and args.task != "soccer":

@@ -99,7 +99,7 @@ from __future__ import annotations
 import numpy as np
 
 from .frames import write_in_body_frames
-from .navigation import _checked_actions, _count_range
+from .navigation import _checked_actions, _comm_radius, _count_range
 from .navigation_obs import others_index
 from .render import draw, save_gif
 from .world import CMD_HIGH, CMD_LOW, World
@@ -227,7 +227,7 @@ class CentroidEnv:
         self.tracking_window_s, self.terminate_on_collision = float(tracking_window_s), bool(terminate_on_collision)
         self.collision_margin, self.collision_credit = float(collision_margin), collision_credit
         self.collision_shape = collision_shape
-        self.comm_radius = None if comm_radius is None else float(comm_radius)
+        self.comm_radius = _comm_radius(comm_radius)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))
         self.tracking_sigma, self.record = float(tracking_sigma), bool(record)
         self.dt = 0.02 * self.decimation

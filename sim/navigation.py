@@ -88,6 +88,19 @@ def _count_range(name, v, lo, hi):
     return a, b
 
 
+def _comm_radius(v):
+    """``comm_radius`` (m) as a float, or None for no radius; anything but a finite number > 0 is a ValueError."""
+    if v is None:
+        return None
+    try:
+        r = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"comm_radius must be None or a number of metres > 0, got {v!r}") from None
+    if not (np.isfinite(r) and r > 0):
+        raise ValueError(f"comm_radius must be None or a finite number of metres > 0, got {v!r}")
+    return r
+
+
 def _checked_actions(actions, n_agents, action_dim):
     """``actions`` as a float64 ``(n_agents, action_dim)`` array, or ValueError (shape, NaN/inf).
 
@@ -179,7 +192,7 @@ class NavigationEnv:
         self.terrain, self.difficulty = terrain, float(difficulty)
         self.map_stride = MAP_MODES[local_map]
         self.H, self.stride = int(history_steps), int(history_stride)
-        self.comm_radius = None if comm_radius is None else float(comm_radius)
+        self.comm_radius = _comm_radius(comm_radius)
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
         self.shaping_metric, self.shaping_target = shaping_metric, shaping_target
         self.reward_form, self.reward_gamma = reward_form, float(reward_gamma)

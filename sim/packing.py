@@ -79,7 +79,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .navigation import MAP_MODES, _checked_actions, _count_range
+from .navigation import MAP_MODES, _checked_actions, _comm_radius, _count_range
 from .navigation_obs import neighbors_batch, robot_states
 from .packing_reward import (BOX_SPEED_MAX, DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SITE_RADIUS,  # noqa: F401
                              reward_terms, reward_terms_batch)
@@ -197,7 +197,7 @@ class PackingEnv:
         self.level = int(curriculum_level)
         self.time_limit_s, self.map_stride = float(time_limit_s), MAP_MODES[local_map]
         self.H, self.stride = int(history_steps), int(history_stride)
-        self.comm_radius = None if comm_radius is None else float(comm_radius)
+        self.comm_radius = _comm_radius(comm_radius)
         self.reward_form, self.shaping, self.record = reward_form, bool(shaping), bool(record)
         self.reward_gamma = float(reward_gamma)
         self.scales = dict(DEFAULT_SCALES, **(reward_scales or {}))

@@ -241,15 +241,16 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
                      "--num-mini-batches", "2", "--num-learning-epochs", "1", "--robots", "2",
                      "--terminate-on-collision", "--reward-scale", "collision=-50", "--collision-margin", "0.2",
                      "--collision-credit", "own", "--collision-shape", "ramp", "--time-limit", "15",
-                     "--out", str(out)]) == 0
+                     "--comm-radius", "4", "--out", str(out)]) == 0
     opts = json.loads((out / "run.json").read_text())["env_options"]
     assert opts["terminate_on_collision"] is True and opts["reward_scales"] == {"collision": -50.0}
     assert opts["collision_margin"] == 0.2 and opts["collision_credit"] == "own" and opts["time_limit_s"] == 15.0
-    assert opts["collision_shape"] == "ramp"
+    assert opts["collision_shape"] == "ramp" and opts["comm_radius"] == 4.0
     assert json.loads((out / "run.json").read_text())["settings"]["time_limit"] == 15.0
     _, env_opts = _centroid_policy(out / "policy.npz")
     assert not {"terminate_on_collision", "reward_scales", "collision_margin", "collision_credit",
                 "collision_shape", "time_limit_s"} & set(env_opts)
+    assert env_opts["comm_radius"] == 4.0            # what the policy sees is not training-only: compare-mpc keeps it
     # compare-mpc runs it (its own trial length) and marks the robot counts it never trained with
     assert cli.main(["compare-mpc", "--checkpoint", str(out / "policy.npz"), "--trials", "1", "--robots", "2", "3",
                      "--time-limit", "0.3", "--scaling", "--no-gif", "--out", str(tmp_path / "cmp")]) == 0
@@ -264,6 +265,8 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
                      (["centroid", "--collision-shape", "ramp"], "needs collision_margin > 0"),
                      (["centroid", "--time-limit", "0"], "time_limit_s must be"),
                      (["centroid", "--collision-margin", "-1"], "collision_margin must be"),
+                     (["centroid", "--comm-radius", "0"], "comm_radius must be"),
+                     (["soccer", "--comm-radius", "4"], "--comm-radius: only for centroid, navigation and packing"),
                      (["centroid", "--reward-scale", "bogus=1"], "unknown terms"),
                      (["navigation", "--ball-features"], "--ball-features: only for soccer"),
                      (["soccer", "--init-pad-entity-inputs"], "--init-pad-entity-inputs: only with --init-policy")):

@@ -27,6 +27,8 @@ def cen(**kw):
     (dict(success_radius=0.0), "success_radius"), (dict(time_limit_s=float("nan")), "time_limit_s"),
     (dict(settle_hold_s=0.0), "settle_hold_s"), (dict(reward_scales={"bogus": 1.0}), "reward_scales"),
     (dict(cluster_radius=-2.0), "cluster_radius"), (dict(n_robot=3), "unknown option"),
+    (dict(comm_radius=0.0), "comm_radius"), (dict(comm_radius=float("inf")), "comm_radius"),
+    (dict(comm_radius="far"), "comm_radius"),
 ])
 def test_bad_options_raise_naming_the_option(opts, match):
     with pytest.raises(ValueError, match=match):

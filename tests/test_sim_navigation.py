@@ -37,6 +37,9 @@ def test_make_rejects_unknown_tasks_and_options():
         sim.make("navigation", n_robots=0)
     with pytest.raises(ValueError, match="local_map"):
         sim.make("navigation", local_map="huge")
+    for bad in (-1.0, 0.0, float("nan")):
+        with pytest.raises(ValueError, match="comm_radius"):
+            sim.make("navigation", comm_radius=bad)
     with pytest.raises(ValueError, match="unknown option"):
         sim.make_vec("navigation", 2, bogus=1)
 
