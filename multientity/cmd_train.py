@@ -52,7 +52,7 @@ from rl import PPOConfig, evaluate, train
 from rl.policy import load_checkpoint
 from rl.selfplay import SelfPlayConfig, SelfPlayVecEnv
 from sim.centroid import COLLISION_CREDITS, COLLISION_SHAPES
-from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_METRICS, SHAPING_TARGETS
+from sim.navigation import ENTITY_ORDERS, REWARD_FORMS, SHAPING_CREDITS, SHAPING_METRICS, SHAPING_TARGETS
 from sim.soccer import FIELD_EDGES, SHAPING_POINTS
 
 from multientity import two_stage
@@ -145,6 +145,10 @@ def add_arguments(parser):
                         help="navigation progress shaping towards: each goal's nearest robot, each robot's "
                              "nearest goal, or the greedy robot-goal matching (default %(default)s, as the "
                              "shipped policies)")
+    parser.add_argument("--shaping-credit", choices=SHAPING_CREDITS, default=None,
+                        help="navigation: 'team' (every robot gets the team's mean progress shaping, the default) or "
+                             "'own' (each robot gets its own progress towards its target; the reward is then one "
+                             "value per robot)")
     parser.add_argument("--reward-scale", action="append", default=[], metavar="TERM=SCALE",
                         help="navigation or centroid reward term scale, e.g. termination=100 (repeatable; "
                              "sim.navigation.DEFAULT_SCALES, sim.centroid.DEFAULT_SCALES list the terms)")
@@ -267,6 +271,8 @@ def env_options_from_args(args) -> dict:
             opts["shaping_metric"] = args.shaping_metric
         if getattr(args, "shaping_target", None):
             opts["shaping_target"] = args.shaping_target
+        if getattr(args, "shaping_credit", None):
+            opts["shaping_credit"] = args.shaping_credit
         if getattr(args, "reward_form", None):
             opts["reward_form"] = args.reward_form
         if getattr(args, "distance_cap_s", None) is not None and opts.get("reward_form") == "capped":
@@ -367,7 +373,8 @@ NAVIGATION_REWARD_FORM = "capped"
 # different value is an error (everything else -- iterations, minutes, checkpointing,
 # validation -- may change between the pieces of a run).
 RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "boxes", "terrain",
-                "shaping_metric", "shaping_target", "reward_scale", "reward_form", "distance_cap_s", "entity_order",
+                "shaping_metric", "shaping_target", "shaping_credit", "reward_scale", "reward_form", "distance_cap_s",
+                "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
                 "collision_shape", "time_limit", "comm_radius", "dtype", "seed", "opponents", "opponent", "unaware",
                 "ball_shaping", "ball_shaping_point", "ball_features", "field_edge", "pool_size",
@@ -480,6 +487,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--collision-shape: only for centroid")
     if args.time_limit is not None and args.task != "centroid":
         raise ValueError("--time-limit: only for centroid")
+    if args.shaping_credit and args.task != "navigation":
+        raise ValueError("--shaping-credit: only for navigation")
     if args.comm_radius is not None and args.task == "soccer":
         raise ValueError("--comm-radius: only for centroid, navigation and packing")
     if args.ball_features and args.task != "soccer":

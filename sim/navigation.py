@@ -36,7 +36,8 @@ Observation (all entity states in the ego body frame: x forward, y left):
 Reward: a team reward, the same for every robot (``info["reward_terms"]`` gives
 each term): the paper's terms, an optional potential-based or offset form
 without their reward for lingering, and clearly labelled added shaping
-(``shaping=True`` by default). The terms, their scales and why the forms
+(``shaping=True`` by default), whose progress term each robot may get for itself
+(``shaping_credit="own"``; the reward then differs between robots). The terms, their scales and why the forms
 exist are documented in :mod:`sim.navigation_reward`, which computes them.
 
 Layout: this file holds the env, the reset and the batched step
@@ -57,8 +58,9 @@ from .frames import body_to_world
 from .geodesic import GeodesicField, distances
 from .navigation_obs import (ENTITY_ORDERS, neighbor_features, observe_batch, others_index, robot_states,
                              sort_by_distance, state_dim, state_slices)
-from .navigation_reward import (DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SHAPING_INFLATE, SHAPING_METRICS,
-                                SHAPING_TARGETS, greedy_matching, ordered_sum, reward_terms, reward_terms_batch)
+from .navigation_reward import (DEFAULT_SCALES, FAITHFUL, REWARD_FORMS, SHAPING_CREDITS, SHAPING_INFLATE,
+                                SHAPING_METRICS, SHAPING_TARGETS, check_shaping_credit, greedy_matching, ordered_sum,
+                                reward_terms, reward_terms_batch)
 from .padding import padded
 from .render import draw, save_gif
 from .terrains import BUILDERS, CURRICULUM
@@ -69,7 +71,8 @@ __all__ = ["NavigationEnv", "TERRAINS", "MAP_MODES", "goal_touch_distance", "ste
            "robot_states", "state_slices", "state_dim", "neighbor_features", "others_index", "ENTITY_ORDERS",
            "sort_by_distance",
            # sim.navigation_reward
-           "DEFAULT_SCALES", "FAITHFUL", "REWARD_FORMS", "SHAPING_INFLATE", "SHAPING_METRICS", "SHAPING_TARGETS",
+           "DEFAULT_SCALES", "FAITHFUL", "REWARD_FORMS", "SHAPING_CREDITS", "SHAPING_INFLATE", "SHAPING_METRICS",
+           "SHAPING_TARGETS", "check_shaping_credit",
            "greedy_matching", "ordered_sum", "reward_terms", "reward_terms_batch"]
 
 TERRAINS = tuple(BUILDERS)
@@ -146,7 +149,10 @@ class NavigationEnv:
     the concatenation encoder can tell, :func:`sim.navigation_obs.sort_by_distance`),
     ``reward_form`` and ``reward_gamma`` (the reward's form and the discount it is
     written for, :mod:`sim.navigation_reward`), ``distance_cap_s`` (s, > 0: the
-    capped form's budget of ``distance`` pay per goal).
+    capped form's budget of ``distance`` pay per goal), ``shaping_credit``
+    ``"team"`` or ``"own"`` (who gets a robot's progress shaping; ``"own"``
+    makes the reward one value per robot; module docstring of
+    :mod:`sim.navigation_reward`).
     """
 
     task = "navigation"
@@ -158,7 +164,7 @@ class NavigationEnv:
                  time_limit_s=45.0, shaping=True, reward_scales=None, record=True,
                  curriculum_level=0, shaping_metric="euclidean", shaping_target="goals",
                  reward_form="paper", reward_gamma=0.99, entity_order="index", curriculum_replay=False,
-                 distance_cap_s=1.0):
+                 distance_cap_s=1.0, shaping_credit="team"):
         self.robot_range = _count_range("n_robots", n_robots, 1, 10)
         self.goal_range = _count_range("n_goals", n_goals, 1, 10)
         if terrain not in TERRAINS and terrain != "curriculum":
@@ -177,6 +183,7 @@ class NavigationEnv:
             raise ValueError(f"reward_scales: unknown terms {sorted(unknown)}; known: {list(DEFAULT_SCALES)}")
         if shaping_target not in SHAPING_TARGETS:
             raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
+        check_shaping_credit(shaping_credit, shaping_target)
         if shaping_metric not in SHAPING_METRICS:
             raise ValueError(f"shaping_metric must be one of {SHAPING_METRICS}, got {shaping_metric!r}")
         if reward_form not in REWARD_FORMS:
@@ -195,6 +202,7 @@ class NavigationEnv:
         self.comm_radius = _comm_radius(comm_radius)
         self.time_limit_s, self.shaping = float(time_limit_s), bool(shaping)
         self.shaping_metric, self.shaping_target = shaping_metric, shaping_target
+        self.shaping_credit = shaping_credit
         self.reward_form, self.reward_gamma = reward_form, float(reward_gamma)
         self.distance_cap_s = float(distance_cap_s)   # s, per goal; used by reward_form="capped" only
         self.entity_order = entity_order
@@ -283,14 +291,15 @@ class NavigationEnv:
         """
         level = self.level
         r, success, truncated, terms = step_batch([self], [actions])
-        r, success, truncated = float(r[0]), bool(success[0]), bool(truncated[0])
+        A = self.n_agents
+        r = np.full(A, float(r[0])) if r.ndim == 1 else r[0, :A].copy()     # (A,) the reward of each robot
+        success, truncated = bool(success[0]), bool(truncated[0])
         info = {"success": success, "completion_time_s": self.completion_time_s,
                 "goals_reached": int(self.reached.sum()), "n_goals": self.n_goals,
                 "n_robots": self.n_agents, "time_s": self.steps * self.dt, "terrain": self.current_terrain,
                 "level": level, "collisions": self.collisions,
                 "reward_terms": {k: float(v[0]) for k, v in terms.items()}}
-        A = self.n_agents
-        return (self._obs() if observe else None, np.full(A, r), np.full(A, success), np.full(A, truncated), info)
+        return (self._obs() if observe else None, r, np.full(A, success), np.full(A, truncated), info)
 
     def _end_step(self, reward, success):
         """Book the decision's reward, end the episode on success or time-out; returns truncated."""
@@ -412,12 +421,12 @@ def step_batch(envs, actions):
     """
     e0 = envs[0]
     same = (e0.dt, e0.scales, e0.shaping, e0.shaping_metric, e0.shaping_target, e0.reward_form, e0.reward_gamma,
-            e0.distance_cap_s)
+            e0.distance_cap_s, e0.shaping_credit)
     for env, a in zip(envs, actions):
         if env.world is None or env.done:
             raise ValueError("episode not started or already ended: call reset()")
         if (env.dt, env.scales, env.shaping, env.shaping_metric, env.shaping_target, env.reward_form,
-                env.reward_gamma, env.distance_cap_s) != same:
+                env.reward_gamma, env.distance_cap_s, env.shaping_credit) != same:
             raise ValueError("step_batch: the envs must share dt, reward scales and shaping options")
         env.check_actions(a)
     E = len(envs)
@@ -445,12 +454,21 @@ def step_batch(envs, actions):
     terms = reward_terms_batch(pos, vel, live, goals, goal_live, reached0, reached, collided, success,
                                e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target,
                                e0.reward_form, e0.reward_gamma,
-                               np.array([env.max_steps - env.steps for env in envs]), paid, e0.distance_cap_s)
-    reward = sum(terms.values())
+                               np.array([env.max_steps - env.steps for env in envs]), paid, e0.distance_cap_s,
+                               e0.shaping_credit)
+    per_robot = any(v.ndim == 2 for v in terms.values())      # the own shaping credit
+    # (E,), or (E, R) with the own shaping credit (0 for padded robots)
+    reward = sum(v[:, None] if per_robot and v.ndim == 1 else v for v in terms.values())
+    if per_robot:                         # the episode's booked return and the terms of info: the team mean
+        reward = np.where(live, reward, 0.0)
+        team = np.where(live, reward, 0.0).sum(1) / live.sum(1)
+        terms = {k: np.where(live, v, 0.0).sum(1) / live.sum(1) if v.ndim == 2 else v for k, v in terms.items()}
+    else:
+        team = reward
     truncated = np.zeros(E, bool)
     for e, env in enumerate(envs):
         env.reached = reached[e, :env.n_goals].copy()
         if capped:
             env.distance_paid = paid[e, :env.n_goals].copy()
-        truncated[e] = env._end_step(float(reward[e]), bool(success[e]))
+        truncated[e] = env._end_step(float(team[e]), bool(success[e]))
     return reward, success, truncated, terms

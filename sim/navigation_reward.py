@@ -117,6 +117,12 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
   directions gains nothing by heading for any one of them (the sum of its
   distances is smallest between them); the per-robot targets have no such
   stationary point.
+  ``shaping_credit``: ``"team"`` (the default; every robot gets the mean
+  over robots of the per-robot progress) or ``"own"`` (per-robot targets
+  only: each robot gets its own progress, so the mean over the team, and so
+  the team's total, is unchanged; the term, and the reward, is then one value
+  per robot). With the team credit a robot's own progress reaches it divided
+  by the team size and mixed with its teammates'.
 - ``shaping_goal`` [1]: +1 per goal newly reached.
 """
 
@@ -132,6 +138,7 @@ SHAPING_METRICS = ("euclidean", "geodesic")
 # so the 1.4 m doors of the hardest rooms stay open (sim/geodesic.py; the door test reads this value)
 SHAPING_INFLATE = 0.0
 SHAPING_TARGETS = ("goals", "nearest", "matching")
+SHAPING_CREDITS = ("team", "own")
 REWARD_FORMS = ("paper", "potential", "offset", "complete", "capped")
 
 
@@ -189,8 +196,9 @@ def _nearest(D, robot_live):
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
                        robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99,
-                       decisions_left=None, distance_paid=None, distance_cap_s=1.0):
-    """Team reward terms of one decision for E envs at once, padded: each term (E,).
+                       decisions_left=None, distance_paid=None, distance_cap_s=1.0, shaping_credit="team"):
+    """Team reward terms of one decision for E envs at once, padded: each term (E,), but
+    ``shaping_progress`` (E, R) with ``shaping_credit="own"`` (0 for padded robots).
 
     robot_pos, robot_vel, robot_pos_before (E, R, 2) world frame (m, m/s) with
     robot_live (E, R) bool marking real robots; goals (E, G, 2) m with
@@ -202,11 +210,12 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     float, the ``distance`` pay (s, before its scale) each goal has given so
     far, needed for ``reward_form="capped"`` and **updated in place** by this
     decision's pay, with distance_cap_s (s) its budget per goal. Padded robots and goals may hold anything. See
-    :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``
-    and ``gamma``.
+    :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``,
+    ``gamma`` and ``shaping_credit``.
     """
     if reward_form not in REWARD_FORMS:
         raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
+    check_shaping_credit(shaping_credit, shaping_target)
     sc = DEFAULT_SCALES if not scales else dict(DEFAULT_SCALES, **scales)
     n_robots = robot_live.sum(1)                                       # (E,)
 
@@ -265,14 +274,23 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
             raise ValueError("robot_pos_before is required when shaping=True")
         D0, D1 = (euclid(robot_pos_before), E1) if robot_goal_dist is None else robot_goal_dist
         t["shaping_progress"] = sc["shaping_progress"] * _progress(D0, D1, robot_live, goal_live & ~reached_before,
-                                                                   open_now, shaping_target)
+                                                                   open_now, shaping_target, shaping_credit)
         t["shaping_goal"] = sc["shaping_goal"] * np.count_nonzero(reached_now & ~reached_before & goal_live,
                                                                   axis=1).astype(np.float64)
     return t
 
 
-def _progress(D0, D1, robot_live, open_before, open_now, shaping_target):
-    """The ``shaping_progress`` term before its scale: (E,) m.
+def check_shaping_credit(shaping_credit, shaping_target):
+    """ValueError unless ``shaping_credit`` is one of :data:`SHAPING_CREDITS` and fits ``shaping_target``."""
+    if shaping_credit not in SHAPING_CREDITS:
+        raise ValueError(f"shaping_credit must be one of {SHAPING_CREDITS}, got {shaping_credit!r}")
+    if shaping_credit == "own" and shaping_target == "goals":
+        raise ValueError("shaping_credit='own' needs a per-robot shaping_target ('nearest' or 'matching'): "
+                         "the 'goals' potential is the team's")
+
+
+def _progress(D0, D1, robot_live, open_before, open_now, shaping_target, shaping_credit="team"):
+    """The ``shaping_progress`` term before its scale: (E,) m, or (E, R) m with ``shaping_credit="own"``.
 
     D0, D1 (E, R, G) robot-to-goal distances (m) before / after the decision;
     robot_live (E, R), open_before / open_now (E, G) bool (real and unreached).
@@ -291,12 +309,14 @@ def _progress(D0, D1, robot_live, open_before, open_now, shaping_target):
     target = np.maximum(target, 0)
     d0 = np.take_along_axis(D0, target[..., None], 2)[..., 0]
     d1 = np.take_along_axis(D1, target[..., None], 2)[..., 0]
-    return ordered_sum(np.where(robot_live, d0 - d1, 0.0)) / robot_live.sum(1)
+    own = np.where(robot_live, d0 - d1, 0.0)                                          # (E, R)
+    return own if shaping_credit == "own" else ordered_sum(own) / robot_live.sum(1)
 
 
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
                  scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
-                 reward_form="paper", gamma=0.99, decisions_left=None, distance_paid=None, distance_cap_s=1.0):
+                 reward_form="paper", gamma=0.99, decisions_left=None, distance_paid=None, distance_cap_s=1.0,
+                 shaping_credit="team"):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
@@ -313,9 +333,11 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     decisions left in the episode after this one (complete form);
     ``distance_paid`` a float array (G,) of what each goal's ``distance`` term
     has paid so far (s, before its scale), updated in place, and
-    ``distance_cap_s`` its budget per goal (capped form).
-    Returns a dict term -> float; the reward is the sum of its values. (One
-    env of :func:`reward_terms_batch`.)
+    ``distance_cap_s`` its budget per goal (capped form); ``shaping_credit``
+    ``"team"`` or ``"own"`` (module docstring).
+    Returns a dict term -> float, but ``shaping_progress`` an (R,) array with
+    ``shaping_credit="own"``; the reward is the sum of its values (per robot
+    with the own credit). (One env of :func:`reward_terms_batch`.)
     """
     robot_pos = np.asarray(robot_pos, dtype=np.float64)
     R, G = len(robot_pos), len(goals)
@@ -326,9 +348,10 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
                            np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
                            None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
                            shaping_target, reward_form, gamma,
-                           None if decisions_left is None else np.array([decisions_left]), paid, distance_cap_s)
+                           None if decisions_left is None else np.array([decisions_left]), paid, distance_cap_s,
+                           shaping_credit)
     if distance_paid is not None:
         distance_paid[...] = paid[0]
-    return {k: float(v[0]) for k, v in t.items()}
+    return {k: float(v[0]) if v.ndim == 1 else v[0].copy() for k, v in t.items()}
 
 

@@ -145,7 +145,8 @@ class VecEnv:
         r, success, truncated, _ = type(self.envs[0]).step_batch(self.envs, per_env)
         for e, env in enumerate(self.envs):
             sl = slice(e * M, e * M + env.n_agents)
-            rew[sl], term[sl], trunc[sl] = r[e], success[e], truncated[e]
+            rew[sl] = r[e] if r.ndim == 1 else r[e, :env.n_agents]        # a team reward or one per robot
+            term[sl], trunc[sl] = success[e], truncated[e]
             if success[e] or truncated[e]:
                 ended.append(e)
         K = self._pad_counts([env.entity_counts() for env in self.envs])

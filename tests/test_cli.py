@@ -150,6 +150,18 @@ def test_train_folder_guard_resume_checks_and_replay_note(tmp_path, capsys):
     err = _error_line(capsys, ["train", "navigation", "--iterations", "3", "--resume",
                                "--out", str(tmp_path / "none")])
     assert "holds no run" in err
+    # the own shaping credit: stored with the run, a run-defining option on resume
+    own = str(tmp_path / "own")
+    assert cli.main(["train", "navigation", "--iterations", "1", "--shaping-credit", "own"]
+                    + small[:-1] + [own]) == 0
+    import json
+    assert json.loads(open(own + "/run.json").read())["env_options"]["shaping_credit"] == "own"
+    err = _error_line(capsys, ["train", "navigation", "--iterations", "2", "--resume", "--shaping-credit", "team",
+                               "--out", own])
+    assert "--shaping-credit 'team' (the run has 'own')" in err
+    err = _error_line(capsys, ["train", "navigation", "--iterations", "1", "--shaping-credit", "own",
+                               "--shaping-target", "goals"] + small[:-1] + [str(tmp_path / "own2")])
+    assert "per-robot shaping_target" in err
 
 
 def test_resume_keeps_the_runs_validation_unless_told_otherwise(tmp_path, capsys):
@@ -267,6 +279,7 @@ def test_train_centroid_stores_its_reward_options_and_compare_mpc_drops_them(tmp
                      (["centroid", "--collision-margin", "-1"], "collision_margin must be"),
                      (["centroid", "--comm-radius", "0"], "comm_radius must be"),
                      (["soccer", "--comm-radius", "4"], "--comm-radius: only for centroid, navigation and packing"),
+                     (["centroid", "--shaping-credit", "own"], "--shaping-credit: only for navigation"),
                      (["centroid", "--reward-scale", "bogus=1"], "unknown terms"),
                      (["navigation", "--ball-features"], "--ball-features: only for soccer"),
                      (["soccer", "--init-pad-entity-inputs"], "--init-pad-entity-inputs: only with --init-policy")):

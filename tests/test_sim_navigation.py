@@ -410,6 +410,46 @@ def test_progress_shaping_targets_on_a_constructed_situation():
         nav(shaping_target="nope")
 
 
+def test_own_shaping_credit_pays_each_robot_its_own_progress_and_keeps_the_team_mean():
+    """Robot 0 drives 1 m straight at goal 0, robot 1 stands: with the own credit robot 0 gets 1
+    and robot 1 nothing; the team credit pays both the mean, 0.5. In a whole env the rewards
+    then differ between robots, their mean is the team credit's reward on the same episode,
+    and info's terms are the team means."""
+    goals = np.array([[5.0, 0.0], [10.0, 5.0]])
+    before, after = np.array([[0.0, 0.0], [10.0, 0.0]]), np.array([[1.0, 0.0], [10.0, 0.0]])
+    kw = dict(robot_vel=np.zeros((2, 2)), goals=goals, reached_before=np.zeros(2, bool),
+              reached_now=np.zeros(2, bool), collided=np.zeros(2, bool), success=False,
+              robot_pos_before=before, shaping_target="matching")
+    own = reward_terms(after, shaping_credit="own", **kw)
+    np.testing.assert_allclose(own["shaping_progress"], [1.0, 0.0], atol=1e-12)
+    assert reward_terms(after, **kw)["shaping_progress"] == pytest.approx(0.5)
+    assert {k: v for k, v in own.items() if k != "shaping_progress"} == \
+        {k: v for k, v in reward_terms(after, **kw).items() if k != "shaping_progress"}
+    opts = dict(n_robots=3, n_goals=2, shaping_target="matching", shaping_metric="geodesic",
+                terrain="cross_corridor", seed=4, record=False)
+    team_env, own_env = nav(**opts), nav(shaping_credit="own", **opts)
+    team_env.reset(), own_env.reset()
+    rng, differ = np.random.default_rng(0), 0
+    for _ in range(30):
+        a = rng.uniform(-2, 2, size=(3, 2))
+        _, r_team, *_, info_team = team_env.step(a)
+        _, r_own, *_, info_own = own_env.step(a)
+        assert r_team.shape == r_own.shape == (3,) and np.all(r_team == r_team[0])
+        assert r_own.mean() == pytest.approx(r_team[0], abs=1e-12)
+        assert sum(info_own["reward_terms"].values()) == pytest.approx(r_own.mean(), abs=1e-12)
+        assert info_own["reward_terms"]["shaping_progress"] == pytest.approx(
+            info_team["reward_terms"]["shaping_progress"], abs=1e-12)
+        differ += np.ptp(r_own) > 1e-6
+    assert differ > 20
+    assert own_env.ep_return == pytest.approx(team_env.ep_return, abs=1e-9)
+    with pytest.raises(ValueError, match="per-robot shaping_target"):
+        nav(shaping_credit="own")                                  # the 'goals' potential is the team's
+    with pytest.raises(ValueError, match="shaping_credit must be one of"):
+        nav(shaping_target="matching", shaping_credit="mine")
+    with pytest.raises(ValueError, match="shaping_credit must be one of"):
+        reward_terms(after, shaping_credit="mine", **kw)
+
+
 def test_greedy_matching_pairs_closest_first_and_leftover_robots_take_their_nearest():
     dist = np.array([[[1.0, 2.0], [1.5, 9.0], [0.5, 0.7]]])                # 3 robots, 2 goals
     live, open_ = np.ones((1, 3), bool), np.ones((1, 2), bool)
@@ -747,14 +787,15 @@ def test_vec_keeps_the_observation_it_returned(batched):
 
 
 @pytest.mark.parametrize("fixed_entity_pad", [False, True])
-def test_vec_batched_step_equals_per_env_step(fixed_entity_pad):
+@pytest.mark.parametrize("credit", [{}, dict(shaping_target="matching", shaping_credit="own")])
+def test_vec_batched_step_equals_per_env_step(fixed_entity_pad, credit):
     """VecEnv's one-pass observation path gives the per-env path's outputs bit for bit,
-    auto-resets (final_obs, episodes) included."""
+    auto-resets (final_obs, episodes) included; with the own shaping credit too (rewards per robot)."""
 
     def make():
         return sim.make_vec("navigation", n_envs=3, seed=5, n_robots=(1, 4), n_goals=(1, 4),
                             terrain="curriculum", time_limit_s=1.5, record=False,
-                            fixed_entity_pad=fixed_entity_pad)
+                            fixed_entity_pad=fixed_entity_pad, **credit)
     fast, slow = make(), make()
     assert fast._observe_batch is not None
     slow._observe_batch = None                      # force the per-env path
