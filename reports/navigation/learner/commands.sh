@@ -636,3 +636,21 @@ python reports/navigation/learner/round18/windows.py $SS/concat_s0 $SS/concat_s1
 # the report regenerated with round 21's observations text (same policies and command as part 20)
 multientity reproduce navigation --update-reports --gee-run $SR/gee_s0 --concat-run $SS/concat_s0 \
   --seed-runs $SR --concat-seed-runs $SS
+
+# ---- round 22 (session 29): each robot its own progress shaping; the centroid with a neighbour radius in training ----
+R22D=reports/navigation/learner/round22
+mkdir -p runs/s29
+# (a) navigation: the shipped recipe (rounds 19-20) with --shaping-credit own, three seeds side by side on the 2 cores
+#     (with the three centroid runs below for their first 20 minutes)
+for s in 0 1 2; do
+  multientity train navigation --reward-form capped --terrain curriculum --shaping-metric geodesic \
+    --shaping-target matching --shaping-credit own --envs 64 --num-mini-batches 16 --iterations 2000 \
+    --schedule linear --learning-rate 3e-4 --curriculum-replay --validate-every 50 --encoder gee \
+    --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4 \
+    --seed $s --out runs/s29/own_s$s > runs/s29/own_s$s.log 2>&1 &
+done
+# (b) centroid: round 13 (e)'s recipe (shipped) with a 4 m neighbour radius in training (and so in every evaluation)
+for s in 0 1 2; do
+  $C13R --comm-radius 4 --seed $s --out runs/s29/centroid_ramp_r4_s$s > runs/s29/centroid_ramp_r4_s$s.log 2>&1 &
+done
+wait
