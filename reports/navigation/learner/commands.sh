@@ -671,3 +671,20 @@ for s in 0 1 2; do
     --seed $s --out runs/s29/own1000_s$s > runs/s29/own1000_s$s.log 2>&1 &
 done
 wait
+# (the three runs' merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R22D/own1000_s<k>/)
+for s in 0 1 2; do
+  python reports/navigation/evaluate_seeds.py $R22D/own1000_s$s/stage1 $R22D/own1000_s$s --mean-only \
+    > $R22D/own1000_s${s}_test.md
+done
+SR=reports/navigation/seed_runs_capped
+python $R22D/validation_completion.py "capped, team credit (rounds 19-20, shipped)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" \
+  "capped, own credit, 2,000 its (stopped)=$R22D/own_2000_stopped_s0,$R22D/own_2000_stopped_s1,$R22D/own_2000_stopped_s2" \
+  "capped, own credit, 1,000 its=$R22D/own1000_s0,$R22D/own1000_s1,$R22D/own1000_s2" --window 50 \
+  > $R22D/validation_completion.md
+python reports/navigation/completion_gap.py checkpoints/navigation_gee.npz $R22D/own1000_s0 $R22D/own1000_s1 \
+  $R22D/own1000_s2 --episodes 30 > $R22D/completion_gap.md
+python $R22D/matching_stability.py checkpoints/navigation_gee.npz $R22D/own1000_s0/policy.npz \
+  $R22D/own1000_s1/policy.npz $R22D/own1000_s2/policy.npz --episodes 20 > $R22D/matching_stability.md
+multientity compare-runs "GEE, capped, team credit, 2,000 + 75 its (rounds 19-20, shipped)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" \
+  "GEE, capped, own credit, 1,000 + 75 its (round 22)=$R22D/own1000_s0,$R22D/own1000_s1,$R22D/own1000_s2" \
+  --every-minutes 5 --out $R22D/credit_success_rate.md
