@@ -37,8 +37,9 @@ Reward: a team reward, the same for every robot (``info["reward_terms"]`` gives
 each term): the paper's terms, an optional potential-based or offset form
 without their reward for lingering, and clearly labelled added shaping
 (``shaping=True`` by default), whose progress term each robot may get for itself
-(``shaping_credit="own"``; the reward then differs between robots). The terms, their scales and why the forms
-exist are documented in :mod:`sim.navigation_reward`, which computes them.
+(``shaping_credit="own"``; the reward then differs between robots). The terms,
+their scales and why the forms exist are documented in
+:mod:`sim.navigation_reward`, which computes them.
 
 Layout: this file holds the env, the reset and the batched step
 (:func:`step_batch`; a lone :meth:`NavigationEnv.step` is its one-env case);
@@ -461,8 +462,8 @@ def step_batch(envs, actions):
     reward = sum(v[:, None] if per_robot and v.ndim == 1 else v for v in terms.values())
     if per_robot:                         # the episode's booked return and the terms of info: the team mean
         reward = np.where(live, reward, 0.0)
-        team = np.where(live, reward, 0.0).sum(1) / live.sum(1)
-        terms = {k: np.where(live, v, 0.0).sum(1) / live.sum(1) if v.ndim == 2 else v for k, v in terms.items()}
+        team = ordered_sum(reward) / live.sum(1)      # ordered: the same bits alone and in any padded batch
+        terms = {k: ordered_sum(np.where(live, v, 0.0)) / live.sum(1) if v.ndim == 2 else v for k, v in terms.items()}
     else:
         team = reward
     truncated = np.zeros(E, bool)
