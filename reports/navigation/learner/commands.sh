@@ -641,14 +641,14 @@ multientity reproduce navigation --update-reports --gee-run $SR/gee_s0 --concat-
 R22D=reports/navigation/learner/round22
 mkdir -p runs/s29
 # (a) navigation: the shipped recipe (rounds 19-20) with --shaping-credit own, three seeds side by side on the 2 cores
-#     (with the three centroid runs below for their first 20 minutes); stopped at iterations 345-350 of 2,000, since
+#     (with the three centroid runs below for their first half hour); stopped at iterations 345-350 of 2,000, since
 #     they would not have finished within the session (their logs: $R22D/own_2000_stopped_s<k>/)
+OWN="multientity train navigation --reward-form capped --terrain curriculum --shaping-metric geodesic \
+  --shaping-target matching --shaping-credit own --envs 64 --num-mini-batches 16 --schedule linear \
+  --learning-rate 3e-4 --curriculum-replay --validate-every 50 --encoder gee --stage2-iterations 75 \
+  --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4"
 for s in 0 1 2; do
-  multientity train navigation --reward-form capped --terrain curriculum --shaping-metric geodesic \
-    --shaping-target matching --shaping-credit own --envs 64 --num-mini-batches 16 --iterations 2000 \
-    --schedule linear --learning-rate 3e-4 --curriculum-replay --validate-every 50 --encoder gee \
-    --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4 \
-    --seed $s --out runs/s29/own_s$s > runs/s29/own_s$s.log 2>&1 &
+  $OWN --iterations 2000 --seed $s --out runs/s29/own_s$s > runs/s29/own_s$s.log 2>&1 &
 done
 # (b) centroid: round 13 (e)'s recipe (shipped) with a 4 m neighbour radius in training (and so in every evaluation)
 for s in 0 1 2; do
@@ -664,11 +664,7 @@ done
 python $R22D/centroid_recipes.py > $R22D/centroid_recipes.md
 # (a') the same with half the iterations (1,000 + 75, about 10 M agent-steps), from the start, three seeds side by side
 for s in 0 1 2; do
-  multientity train navigation --reward-form capped --terrain curriculum --shaping-metric geodesic \
-    --shaping-target matching --shaping-credit own --envs 64 --num-mini-batches 16 --iterations 1000 \
-    --schedule linear --learning-rate 3e-4 --curriculum-replay --validate-every 50 --encoder gee \
-    --stage2-iterations 75 --stage2-reward-form potential --stage2-gamma 0.995 --stage2-learning-rate 1e-4 \
-    --seed $s --out runs/s29/own1000_s$s > runs/s29/own1000_s$s.log 2>&1 &
+  $OWN --iterations 1000 --seed $s --out runs/s29/own1000_s$s > runs/s29/own1000_s$s.log 2>&1 &
 done
 wait
 # (the three runs' merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R22D/own1000_s<k>/)
