@@ -29,10 +29,9 @@ from sim.navigation import greedy_matching  # noqa: E402
 DIAGONAL_GOAL = 1
 
 
-def episode(policy, opts, seed):
+def episode(policy, env, seed):
     """(matched (T,) int robot per decision before the diagonal goal is reached, first_goal_step int,
-    reached_by int, gaining (T,) bool) of one episode."""
-    env = sim.make("navigation", **opts)
+    reached_by int, gaining (T,) bool) of the episode ``env.reset(seed=seed)``."""
     obs = env.reset(seed=seed)
     matched, gaining, first, by = [], [], None, -1
     while True:
@@ -74,9 +73,10 @@ def main():
                 if k not in ("n_robots", "n_goals", "terrain", "curriculum_replay", "curriculum_level")}
         opts.update(n_robots=4, n_goals=3, terrain="cross_corridor", record=False, shaping=True,
                     shaping_metric="geodesic")
+        env = sim.make("navigation", **opts)
         before, after, same, gain = [], [], 0, []
         for k in range(args.episodes):
-            m, first, by, g = episode(policy, opts, args.seed + k)
+            m, first, by, g = episode(policy, env, args.seed + k)
             ch = np.flatnonzero(m[1:] != m[:-1]) + 1
             before.append(int((ch < first).sum()))
             after.append(int((ch >= first).sum()))
