@@ -143,8 +143,8 @@ def add_arguments(parser):
                              "(default %(default)s, as the shipped policies)")
     parser.add_argument("--shaping-target", choices=SHAPING_TARGETS, default="matching",
                         help="navigation progress shaping towards: each goal's nearest robot, each robot's "
-                             "nearest goal, or the greedy robot-goal matching (default %(default)s, as the "
-                             "shipped policies)")
+                             "nearest goal, the greedy robot-goal matching (default %(default)s, as the "
+                             "shipped policies), or that matching held until a robot's goal is reached")
     parser.add_argument("--shaping-credit", choices=SHAPING_CREDITS, default=None,
                         help="navigation: 'team' (every robot gets the team's mean progress shaping, the default) or "
                              "'own' (each robot gets its own progress towards its target; the reward is then one "

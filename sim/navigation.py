@@ -144,8 +144,8 @@ class NavigationEnv:
     ``curriculum_replay`` (a success at the top level sends the env to a level drawn
     uniformly from all levels, so the easy terrains stay in the training mix),
     ``shaping_metric`` ``"euclidean"`` or ``"geodesic"`` (progress shaping distance),
-    ``shaping_target`` ``"goals"``, ``"nearest"`` or ``"matching"`` (what it measures
-    progress towards; module docstring), ``entity_order`` ``"index"`` (entities in
+    ``shaping_target`` ``"goals"``, ``"nearest"``, ``"matching"`` or ``"matching_held"``
+    (what it measures progress towards; :mod:`sim.navigation_reward`), ``entity_order`` ``"index"`` (entities in
     robot / goal index order) or ``"distance"`` (nearest first, per robot; only
     the concatenation encoder can tell, :func:`sim.navigation_obs.sort_by_distance`),
     ``reward_form`` and ``reward_gamma`` (the reward's form and the discount it is
@@ -266,6 +266,7 @@ class NavigationEnv:
         self.n_agents, self.n_goals = R, G
         self.reached = np.zeros(G, dtype=bool)
         self.distance_paid = np.zeros(G)                             # (G,) s, the capped form's pay so far
+        self.held_matching = np.full(R, -1, dtype=np.intp)           # (R,) goal per robot, "matching_held"; -1 none
         self.short_goal_w = w.robot_pos.copy()                       # (R, 2) world
         self.hist = np.repeat(w.robot_pos[None], self.H * self.stride + 1, axis=0)  # (T, R, 2), newest last
         self.steps, self.ep_return, self.done = 0, 0.0, False
@@ -439,6 +440,8 @@ def step_batch(envs, actions):
     goals, reached0 = padded(goal_live, [env.goals for env in envs]), padded(goal_live, [env.reached for env in envs])
     capped = e0.reward_form == "capped"          # only that form keeps per-goal state, so only it pays for it
     paid = padded(goal_live, [env.distance_paid for env in envs]) if capped else None    # (E, G) s, updated in place
+    held = (padded(live, [env.held_matching for env in envs])                           # (E, R), updated in place
+            if e0.shaping_target == "matching_held" else None)
     collided = padded(live, _begin_steps(envs, actions))
     pos, vel, yaw = (padded(live, [getattr(w, k) for w in worlds]) for k in ("robot_pos", "robot_vel", "robot_yaw"))
     touched = (goal_touch_distance(pos, yaw, goals) <= NavigationEnv.goal_radius) & live[:, :, None]
@@ -456,7 +459,7 @@ def step_batch(envs, actions):
                                e0.dt, e0.scales, e0.shaping, pos0, robot_goal_dist, e0.shaping_target,
                                e0.reward_form, e0.reward_gamma,
                                np.array([env.max_steps - env.steps for env in envs]), paid, e0.distance_cap_s,
-                               e0.shaping_credit)
+                               e0.shaping_credit, held)
     per_robot = any(v.ndim == 2 for v in terms.values())      # the own shaping credit
     # (E,), or (E, R) with the own shaping credit (0 for padded robots)
     reward = sum(v[:, None] if per_robot and v.ndim == 1 else v for v in terms.values())
@@ -471,5 +474,7 @@ def step_batch(envs, actions):
         env.reached = reached[e, :env.n_goals].copy()
         if capped:
             env.distance_paid = paid[e, :env.n_goals].copy()
+        if held is not None:
+            env.held_matching = held[e, :env.n_agents].copy()
         truncated[e] = env._end_step(float(team[e]), bool(success[e]))
     return reward, success, truncated, terms

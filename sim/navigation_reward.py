@@ -111,8 +111,17 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
   ``shaping_target`` says what the progress is towards: ``"goals"`` (the
   default, the potential above: each open goal's nearest robot), ``"nearest"``
   (the mean over robots of the progress towards the robot's nearest goal
-  open before the decision) or ``"matching"`` (towards the goal the greedy
-  robot-goal matching of :func:`greedy_matching` gives the robot). With
+  open before the decision), ``"matching"`` (towards the goal the greedy
+  robot-goal matching of :func:`greedy_matching` gives the robot, recomputed
+  every decision) or ``"matching_held"`` (the same matching, but each robot
+  keeps its goal until that goal is reached, by any robot: the matching is
+  computed on the episode's first decision and again, for the whole team,
+  on the first decision after a robot's goal closes; the env holds it). With
+  the per-decision matching, robots that start side by side swap targets
+  as they move (the diagonal goal's robot of the cross-corridor test 1.4-2.8
+  times before the team's first goal, ``reports/navigation/learner.md``,
+  round 22); the held matching pays each robot for one goal until it is
+  taken. With
   ``"goals"``, a robot that is nearest to several goals in different
   directions gains nothing by heading for any one of them (the sum of its
   distances is smallest between them); the per-robot targets have no such
@@ -137,7 +146,7 @@ SHAPING_METRICS = ("euclidean", "geodesic")
 # m, wall inflation of the geodesic shaping grid: 0, not sim.geodesic's INFLATE (0.45 m, the baseline's),
 # so the 1.4 m doors of the hardest rooms stay open (sim/geodesic.py; the door test reads this value)
 SHAPING_INFLATE = 0.0
-SHAPING_TARGETS = ("goals", "nearest", "matching")
+SHAPING_TARGETS = ("goals", "nearest", "matching", "matching_held")
 SHAPING_CREDITS = ("team", "own")
 REWARD_FORMS = ("paper", "potential", "offset", "complete", "capped")
 
@@ -196,7 +205,8 @@ def _nearest(D, robot_live):
 def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reached_before, reached_now,
                        collided, success, dt=0.1, scales=None, shaping=True, robot_pos_before=None,
                        robot_goal_dist=None, shaping_target="goals", reward_form="paper", gamma=0.99,
-                       decisions_left=None, distance_paid=None, distance_cap_s=1.0, shaping_credit="team"):
+                       decisions_left=None, distance_paid=None, distance_cap_s=1.0, shaping_credit="team",
+                       held_matching=None):
     """Team reward terms of one decision for E envs at once, padded: each term (E,), but
     ``shaping_progress`` (E, R) with ``shaping_credit="own"`` (0 for padded robots).
 
@@ -209,7 +219,9 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
     this one (needed for ``reward_form="complete"``); distance_paid (E, G)
     float, the ``distance`` pay (s, before its scale) each goal has given so
     far, needed for ``reward_form="capped"`` and **updated in place** by this
-    decision's pay, with distance_cap_s (s) its budget per goal. Padded robots and goals may hold anything. See
+    decision's pay, with distance_cap_s (s) its budget per goal; held_matching (E, R)
+    int, each robot's held goal (-1: none yet), needed for
+    ``shaping_target="matching_held"`` and **updated in place**. Padded robots and goals may hold anything. See
     :func:`reward_terms` for the terms, ``shaping_target``, ``reward_form``,
     ``gamma`` and ``shaping_credit``.
     """
@@ -274,7 +286,8 @@ def reward_terms_batch(robot_pos, robot_vel, robot_live, goals, goal_live, reach
             raise ValueError("robot_pos_before is required when shaping=True")
         D0, D1 = (euclid(robot_pos_before), E1) if robot_goal_dist is None else robot_goal_dist
         t["shaping_progress"] = sc["shaping_progress"] * _progress(D0, D1, robot_live, goal_live & ~reached_before,
-                                                                   open_now, shaping_target, shaping_credit)
+                                                                   open_now, shaping_target, shaping_credit,
+                                                                   held_matching)
         t["shaping_goal"] = sc["shaping_goal"] * np.count_nonzero(reached_now & ~reached_before & goal_live,
                                                                   axis=1).astype(np.float64)
     return t
@@ -285,15 +298,30 @@ def check_shaping_credit(shaping_credit, shaping_target):
     if shaping_credit not in SHAPING_CREDITS:
         raise ValueError(f"shaping_credit must be one of {SHAPING_CREDITS}, got {shaping_credit!r}")
     if shaping_credit == "own" and shaping_target == "goals":
-        raise ValueError("shaping_credit='own' needs a per-robot shaping_target ('nearest' or 'matching'): "
-                         "the 'goals' potential is the team's")
+        raise ValueError("shaping_credit='own' needs a per-robot shaping_target ('nearest', 'matching' or "
+                         "'matching_held'): the 'goals' potential is the team's")
 
 
-def _progress(D0, D1, robot_live, open_before, open_now, shaping_target, shaping_credit="team"):
+def hold_matching(held, dist, robot_live, goal_open):
+    """Update ``held (E, R)`` int in place: the goal each robot keeps (``shaping_target="matching_held"``).
+
+    An env's row is recomputed with :func:`greedy_matching` on dist (E, R, G) m
+    when one of its live robots has no goal yet (-1) or its goal is no longer
+    open (goal_open (E, G) bool); other rows stay. Returns ``held``.
+    """
+    live_goal = np.take_along_axis(goal_open, np.maximum(held, 0), 1)              # (E, R) its goal still open
+    redo = (robot_live & ((held < 0) | ~live_goal)).any(1)                         # (E,)
+    if redo.any():
+        held[redo] = greedy_matching(dist[redo], robot_live[redo], goal_open[redo])
+    return held
+
+
+def _progress(D0, D1, robot_live, open_before, open_now, shaping_target, shaping_credit="team", held=None):
     """The ``shaping_progress`` term before its scale: (E,) m, or (E, R) m with ``shaping_credit="own"``.
 
     D0, D1 (E, R, G) robot-to-goal distances (m) before / after the decision;
-    robot_live (E, R), open_before / open_now (E, G) bool (real and unreached).
+    robot_live (E, R), open_before / open_now (E, G) bool (real and unreached);
+    held (E, R) int, the held matching (``"matching_held"`` only; updated in place).
     """
     if shaping_target not in SHAPING_TARGETS:
         raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {shaping_target!r}")
@@ -304,8 +332,12 @@ def _progress(D0, D1, robot_live, open_before, open_now, shaping_target, shaping
     # per robot, towards one goal open before the decision
     if shaping_target == "nearest":
         target = np.where(open_before[:, None, :], D0, np.inf).argmin(2)          # (E, R)
-    else:
+    elif shaping_target == "matching":
         target = greedy_matching(D0, robot_live, open_before)
+    else:
+        if held is None:
+            raise ValueError("held_matching is required when shaping_target='matching_held'")
+        target = hold_matching(held, D0, robot_live, open_before)
     target = np.maximum(target, 0)
     d0 = np.take_along_axis(D0, target[..., None], 2)[..., 0]
     d1 = np.take_along_axis(D1, target[..., None], 2)[..., 0]
@@ -316,7 +348,7 @@ def _progress(D0, D1, robot_live, open_before, open_now, shaping_target, shaping
 def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, collided, success, dt=0.1,
                  scales=None, shaping=True, robot_pos_before=None, robot_goal_dist=None, shaping_target="goals",
                  reward_form="paper", gamma=0.99, decisions_left=None, distance_paid=None, distance_cap_s=1.0,
-                 shaping_credit="team"):
+                 shaping_credit="team", held_matching=None):
     """Team reward terms of one decision, already multiplied by their scales.
 
     robot_pos (R, 2) m and robot_vel (R, 2) m/s world frame after the decision,
@@ -334,7 +366,9 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     ``distance_paid`` a float array (G,) of what each goal's ``distance`` term
     has paid so far (s, before its scale), updated in place, and
     ``distance_cap_s`` its budget per goal (capped form); ``shaping_credit``
-    ``"team"`` or ``"own"`` (module docstring).
+    ``"team"`` or ``"own"`` (module docstring); ``held_matching`` an int array
+    (R,) of each robot's held goal (-1: none yet), updated in place
+    (``shaping_target="matching_held"``).
     Returns a dict term -> float, but ``shaping_progress`` an (R,) array with
     ``shaping_credit="own"``; the reward is the sum of its values (per robot
     with the own credit). (One env of :func:`reward_terms_batch`.)
@@ -343,15 +377,18 @@ def reward_terms(robot_pos, robot_vel, goals, reached_before, reached_now, colli
     R, G = len(robot_pos), len(goals)
     one = lambda x: None if x is None else np.asarray(x)[None]         # noqa: E731  add the env axis
     paid = None if distance_paid is None else np.array(distance_paid, dtype=np.float64)[None]
+    held = None if held_matching is None else np.array(held_matching, dtype=np.intp)[None]
     t = reward_terms_batch(one(robot_pos), one(robot_vel), np.ones((1, R), bool), one(goals),
                            np.ones((1, G), bool), one(reached_before), one(reached_now), one(collided),
                            np.array([bool(success)]), dt, scales, shaping, one(robot_pos_before),
                            None if robot_goal_dist is None else tuple(one(x) for x in robot_goal_dist),
                            shaping_target, reward_form, gamma,
                            None if decisions_left is None else np.array([decisions_left]), paid, distance_cap_s,
-                           shaping_credit)
+                           shaping_credit, held)
     if distance_paid is not None:
         distance_paid[...] = paid[0]
+    if held_matching is not None:
+        held_matching[...] = held[0]
     return {k: float(v[0]) if v.ndim == 1 else v[0].copy() for k, v in t.items()}
 
 

@@ -410,6 +410,40 @@ def test_progress_shaping_targets_on_a_constructed_situation():
         nav(shaping_target="nope")
 
 
+def test_held_matching_keeps_each_robot_its_goal_until_that_goal_is_reached():
+    """Goals (5, 0) and (0, 6); robots at (0, 0) and (0, -1): the greedy matching pairs robot 0 with
+    goal 0 (5 m, the closest pair) and robot 1 with goal 1. After robot 0 drives 2 m north and
+    robot 1 1 m east, the per-decision matching swaps them (robot 0 is 4 m from goal 1); the held
+    one keeps them until goal 0 is reached, then rematches (both to the open goal 1)."""
+    goals = np.array([[5.0, 0.0], [0.0, 6.0]])
+    d = lambda p, g: float(np.hypot(*(goals[g] - p)))          # noqa: E731
+    p0, p1, p2 = (np.array([[0.0, 0.0], [0.0, -1.0]]), np.array([[0.0, 2.0], [1.0, -1.0]]),
+                  np.array([[0.0, 3.0], [2.0, -1.0]]))
+    kw = dict(robot_vel=np.zeros((2, 2)), goals=goals, collided=np.zeros(2, bool), success=False,
+              shaping_credit="own", reached_before=np.zeros(2, bool), reached_now=np.zeros(2, bool))
+    held = np.full(2, -1, dtype=np.intp)
+    t = reward_terms(p1, robot_pos_before=p0, shaping_target="matching_held", held_matching=held, **kw)
+    np.testing.assert_array_equal(held, [0, 1])
+    np.testing.assert_allclose(t["shaping_progress"], [d(p0[0], 0) - d(p1[0], 0), d(p0[1], 1) - d(p1[1], 1)])
+    t = reward_terms(p2, robot_pos_before=p1, shaping_target="matching_held", held_matching=held, **kw)
+    np.testing.assert_array_equal(held, [0, 1])                                  # held: the same pairs
+    np.testing.assert_allclose(t["shaping_progress"], [d(p1[0], 0) - d(p2[0], 0), d(p1[1], 1) - d(p2[1], 1)])
+    swapped = reward_terms(p2, robot_pos_before=p1, shaping_target="matching", **kw)["shaping_progress"]
+    np.testing.assert_allclose(swapped, [d(p1[0], 1) - d(p2[0], 1), d(p1[1], 0) - d(p2[1], 0)])
+    kw.update(reached_before=np.array([True, False]), reached_now=np.array([True, False]))
+    t = reward_terms(p1, robot_pos_before=p2, shaping_target="matching_held", held_matching=held, **kw)
+    np.testing.assert_array_equal(held, [1, 1])                                  # goal 0 closed: rematched
+    np.testing.assert_allclose(t["shaping_progress"], [d(p2[0], 1) - d(p1[0], 1), d(p2[1], 1) - d(p1[1], 1)])
+    with pytest.raises(ValueError, match="held_matching is required"):
+        reward_terms(p1, robot_pos_before=p2, shaping_target="matching_held", **kw)
+    # in an env: the held goals are reset to -1 per episode and then name open goals
+    env = nav(n_robots=3, n_goals=2, shaping_target="matching_held", shaping_credit="own", seed=2, record=False)
+    env.reset()
+    np.testing.assert_array_equal(env.held_matching, [-1, -1, -1])
+    env.step(np.zeros((3, env.action_dim)))
+    assert env.held_matching.shape == (3,) and set(env.held_matching) <= {0, 1}
+
+
 def test_own_shaping_credit_pays_each_robot_its_own_progress_and_keeps_the_team_mean():
     """Robot 0 drives 1 m straight at goal 0, robot 1 stands: with the own credit robot 0 gets 1
     and robot 1 nothing; the team credit pays both the mean, 0.5. In a whole env the rewards
@@ -787,7 +821,9 @@ def test_vec_keeps_the_observation_it_returned(batched):
 
 
 @pytest.mark.parametrize("fixed_entity_pad", [False, True])
-@pytest.mark.parametrize("credit", [{}, dict(shaping_target="matching", shaping_credit="own")])
+@pytest.mark.parametrize("credit", [{}, dict(shaping_target="matching", shaping_credit="own"),
+                                    dict(shaping_target="matching_held", shaping_credit="own",
+                                         shaping_metric="geodesic")])
 def test_vec_batched_step_equals_per_env_step(fixed_entity_pad, credit):
     """VecEnv's one-pass observation path gives the per-env path's outputs bit for bit,
     auto-resets (final_obs, episodes) included; with the own shaping credit too (rewards per robot)."""
