@@ -113,6 +113,24 @@ def field_edge(*players):
     return seen.pop() if seen else "wall"
 
 
+def kick_restitution(*players):
+    """The env's ``kick_restitution`` for a match of these players: the one the policies were trained
+    with (0 for "bot" / "still" alone). ValueError if two policies were trained with different ones."""
+    seen = {float(p.spec.get("extra", {}).get("env_options", {}).get("kick_restitution", 0.0))
+            for p in players if not isinstance(p, str)}
+    if len(seen) > 1:
+        raise ValueError(f"these soccer policies were trained with different kick restitutions ({sorted(seen)}); "
+                         "one match has one ball")
+    return seen.pop() if seen else 0.0
+
+
+def match_options(*players):
+    """The env options a match of these players needs from their training: ``ball_features``,
+    ``field_edge``, ``kick_restitution`` (ValueError where two policies disagree)."""
+    return dict(ball_features=ball_features(*players), field_edge=field_edge(*players),
+                kick_restitution=kick_restitution(*players))
+
+
 def play(team, opponent, matches, seed, deterministic=True, edge=None):
     """Outcomes (list of 'win'/'draw'/'loss', team's side) of ``matches`` 3 v 3 matches.
 
@@ -122,8 +140,9 @@ def play(team, opponent, matches, seed, deterministic=True, edge=None):
     ``field_edge`` (None: the one the policies were trained on)."""
     policy, aware = team
     other = opponent if isinstance(opponent, str) else opponent[0]
-    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware), ball_features=ball_features(policy, other),
-              field_edge=field_edge(policy, other) if edge is None else edge)
+    kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware), **match_options(policy, other))
+    if edge is not None:
+        kw["field_edge"] = edge
     if isinstance(opponent, str):
         kw["opponent"] = opponent
     else:
@@ -196,8 +215,7 @@ def find_events(aware, unaware, n_matches, folder):
     for name, side, detect, text in EVENTS:
         team, opp = teams[side]
         kw = dict(n_robots=3, n_opponents=3, opponent=opp[0], opponent_observe_teammates=opp[1][0],
-                  opponent_observe_opponents=opp[1][1], **_flags(team[1]),
-                  ball_features=ball_features(team[0], opp[0]), field_edge=field_edge(team[0], opp[0]))
+                  opponent_observe_opponents=opp[1][1], **_flags(team[1]), **match_options(team[0], opp[0]))
         row = {"event": name, "team": side, "shows": text, "searched": n_matches, "found": False}
         for k in range(n_matches):
             seed = EVENT_SEED + k
@@ -259,8 +277,7 @@ def run(args) -> int:
         raise ValueError(f"--event-matches must be >= 0, got {args.event_matches}")
     aware = load_soccer_policy(args.aware, "aware")
     unaware = load_soccer_policy(args.unaware, "unaware")
-    ball_features(aware[0], unaware[0])            # one observation layout for both, before any match
-    field_edge(aware[0], unaware[0])               # and one field
+    match_options(aware[0], unaware[0])            # one observation layout, field and ball, before any match
     out = pathlib.Path(report_folder(args, "runs/reproduce_soccer", ROOT / "reports"))
     t0 = time.perf_counter()
     res = {}
@@ -278,7 +295,7 @@ def run(args) -> int:
     if not args.no_gif:
         env = sim.make("soccer", n_robots=3, n_opponents=3, record=True, opponent=unaware[0],
                        opponent_observe_teammates=False, opponent_observe_opponents=False, **_flags(aware[1]),
-                       ball_features=ball_features(aware[0], unaware[0]), field_edge=field_edge(aware[0], unaware[0]))
+                       **match_options(aware[0], unaware[0]))
         obs = env.reset(seed=args.seed)
         while not env.done:
             obs = env.step(aware[0].act(obs, deterministic=True))[0]

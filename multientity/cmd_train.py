@@ -101,6 +101,9 @@ def add_arguments(parser):
     parser.add_argument("--field-edge", choices=FIELD_EDGES, default=None,
                         help="soccer: what keeps the ball in: walls (the default) or, beyond the walls that stop "
                              "the robots, a 2 m slope that rolls it back (the paper's slopes; sim/soccer.py)")
+    parser.add_argument("--kick-restitution", type=float, default=None, metavar="E",
+                        help="soccer, not in the paper: restitution in [0, 1] of robot-ball contacts (default 0: "
+                             "a robot pushes the ball and cannot kick it; sim/soccer.py)")
     parser.add_argument("--pool-size", type=int, default=SelfPlayConfig.pool_size,
                         help="self-play: snapshots kept in the opponent pool (FIFO)")
     parser.add_argument("--win-threshold", type=float, default=SelfPlayConfig.win_threshold,
@@ -249,6 +252,8 @@ def env_options_from_args(args) -> dict:
             opts["ball_features"] = True
         if getattr(args, "field_edge", None):
             opts["field_edge"] = args.field_edge
+        if getattr(args, "kick_restitution", None) is not None:
+            opts["kick_restitution"] = args.kick_restitution
     if args.task == "centroid" and getattr(args, "terminate_on_collision", None):
         opts["terminate_on_collision"] = True
     if args.task == "centroid" and getattr(args, "collision_margin", None) is not None:
@@ -377,7 +382,7 @@ RUN_DEFINING = ("task", "encoder", "envs", "steps_per_env", "robots", "goals", "
                 "entity_order",
                 "curriculum_replay", "terminate_on_collision", "collision_margin", "collision_credit",
                 "collision_shape", "time_limit", "comm_radius", "dtype", "seed", "opponents", "opponent", "unaware",
-                "ball_shaping", "ball_shaping_point", "ball_features", "field_edge", "pool_size",
+                "ball_shaping", "ball_shaping_point", "ball_features", "field_edge", "kick_restitution", "pool_size",
                 "win_threshold", "snapshot_min_iterations", "match_window", "mix_bot", "mix_still",
                 "mix_bot_strength_min", "mix_bot_strength_max", "mix_bot_strength_step", "mix_bot_win_threshold",
                 "init_policy", "init_pad_entity_inputs") + tuple(
@@ -495,6 +500,8 @@ def run_one_stage(args) -> int:
         raise ValueError("--ball-features: only for soccer")
     if args.field_edge and args.task != "soccer":
         raise ValueError("--field-edge: only for soccer")
+    if args.kick_restitution is not None and args.task != "soccer":
+        raise ValueError("--kick-restitution: only for soccer")
     if args.init_pad_entity_inputs and not args.init_policy:
         raise ValueError("--init-pad-entity-inputs: only with --init-policy")
     if args.ball_shaping_point and not (args.task == "soccer" and args.ball_shaping):

@@ -16,6 +16,13 @@ paper's field. A goal is a 1 m-radius disk at ``(+-8, 0)``, inside the
 field and touching its end wall (no pocket behind a goal where the ball could
 rest out of play); robots may drive over it. The ball is the world's
 (:meth:`sim.world.World.add_ball`: 0.25 m radius, 0.45 kg, elasticity 0.8).
+A robot's elasticity is 0 and pymunk multiplies the two, so by default a
+robot-ball contact is perfectly inelastic: a robot pushes the ball and cannot
+kick it, and a ball it lets go of rolls on at most at the robot's 2 m/s
+(slowing by ``mu g`` = 0.49 m/s^2). ``kick_restitution=e`` (not the default;
+not in the paper, whose legged robots strike the ball) gives robot-ball
+contacts the restitution ``e``, so a robot driving into the ball at ``v``
+sends it off at up to about ``(1 + e) v``: 3.6 m/s at e = 0.8 and 2 m/s.
 
 The learning team (the env's agent slots, ``n_robots``) plays against
 ``n_opponents`` robots that live inside the env and never occupy an agent
@@ -170,6 +177,8 @@ class SoccerEnv:
     (each teammate / opponent row also holds the ball relative to that robot;
     not in the paper, module docstring), ``field_edge`` (``"wall"``, or
     ``"slope"``: a slope for the ball beyond the edge, module docstring),
+    ``kick_restitution`` in [0, 1] (restitution of robot-ball contacts; 0, the
+    default: a robot only pushes the ball, module docstring),
     ``record`` (keep snapshots for :meth:`render`).
     """
 
@@ -180,7 +189,8 @@ class SoccerEnv:
                  observe_teammates=True, observe_opponents=True, opponent_observe_teammates=None,
                  opponent_observe_opponents=None, time_limit_s=45.0, defend_side="random", ball_speed=(0.5, 2.0),
                  history_steps=3, history_stride=5, reward_scales=None, ball_shaping=0.0, reward_gamma=0.99,
-                 record=True, ball_shaping_point="ball", ball_features=False, field_edge="wall"):
+                 record=True, ball_shaping_point="ball", ball_features=False, field_edge="wall",
+                 kick_restitution=0.0):
         self.robot_range = _count_range("n_robots", n_robots, 1, MAX_TEAM)
         self.opponent_range = _count_range("n_opponents", n_opponents, 0, MAX_TEAM)
         if not (isinstance(bot_strength, (int, float, np.integer, np.floating)) and 0 <= bot_strength <= 1):
@@ -207,6 +217,9 @@ class SoccerEnv:
         if field_edge not in FIELD_EDGES:
             raise ValueError(f"field_edge must be one of {FIELD_EDGES}, got {field_edge!r}")
         self.field_edge = field_edge
+        if not (isinstance(kick_restitution, (int, float, np.integer, np.floating)) and 0 <= kick_restitution <= 1):
+            raise ValueError(f"kick_restitution must be a number in [0, 1], got {kick_restitution!r}")
+        self.kick_restitution = float(kick_restitution)
         self.ball_shaping, self.reward_gamma = float(ball_shaping), float(reward_gamma)
         self.ball_shaping_point = ball_shaping_point
         unknown = set(reward_scales or {}) - set(DEFAULT_SCALES)
@@ -311,7 +324,7 @@ class SoccerEnv:
                 w.add_wall(*rect, stops="ball")
         for p, th in zip(np.vstack([team_pos, opp_pos]), np.concatenate([team_yaw, opp_yaw])):
             w.add_robot(p[0], p[1], th)
-        w.add_ball(ball_pos[0], ball_pos[1], velocity=ball_vel)
+        w.add_ball(ball_pos[0], ball_pos[1], velocity=ball_vel, robot_restitution=self.kick_restitution)
         if slope:
             w.set_ball_slope((-X, -Y, X, Y), SLOPE_ACCEL)
         self.world = w.finalize()

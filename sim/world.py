@@ -111,6 +111,11 @@ def local_map_offsets(stride=1):
 _map_offsets = functools.lru_cache(maxsize=None)(local_map_offsets)     # shared: read only
 
 
+def _set_restitution(arbiter, space, restitution):
+    """pymunk pre-solve callback: the contact's restitution (robot-ball kicks, :meth:`World.add_ball`)."""
+    arbiter.restitution = restitution
+
+
 class World:
     """A pymunk scene. Add walls/robots/boxes/ball, then :meth:`finalize`, then step.
 
@@ -199,11 +204,23 @@ class World:
         self.boxes.append(body)
         return len(self.boxes) - 1
 
-    def add_ball(self, x, y, radius=0.25, mass=0.45, mu=0.05, elasticity=0.8, velocity=(0.0, 0.0)):
-        """The ball: light and bouncy, rolling resistance as friction coefficient mu; ``velocity`` (2,) m/s."""
+    def add_ball(self, x, y, radius=0.25, mass=0.45, mu=0.05, elasticity=0.8, velocity=(0.0, 0.0),
+                 robot_restitution=0.0):
+        """The ball: light and bouncy, rolling resistance as friction coefficient mu; ``velocity`` (2,) m/s.
+
+        ``robot_restitution`` in [0, 1]: the restitution of robot-ball contacts. pymunk multiplies
+        the two shapes' elasticities, and a robot's is 0 (it must not bounce off walls or robots), so
+        by default a robot only pushes the ball, which then never moves faster than the robot
+        (2 m/s). With e > 0 a robot driving into the ball at v sends it off at up to about
+        (1 + e) v (a kick; a pre-solve callback sets the contact's restitution, other contacts unchanged).
+        """
         self._check_building()
         if self.ball is not None:
             raise ValueError("the world already has a ball")
+        if not (isinstance(robot_restitution, (int, float, np.integer, np.floating)) and 0 <= robot_restitution <= 1):
+            raise ValueError(f"robot_restitution must be a number in [0, 1], got {robot_restitution!r}")
+        if robot_restitution > 0:
+            self.space.on_collision(ROBOT, BALL, pre_solve=_set_restitution, data=float(robot_restitution))
         body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0, radius))
         body.position, body.velocity = (float(x), float(y)), (float(velocity[0]), float(velocity[1]))
         shape = pymunk.Circle(body, radius)

@@ -419,6 +419,23 @@ def test_reproduce_soccer_plays_every_pairing_and_refuses_wrong_policies(tmp_pat
     assert "different fields" in capsys.readouterr().err and not (tmp_path / "v").exists()
     assert cli.main(["train", "navigation", "--field-edge", "slope", "--out", str(tmp_path / "n")] + small[:-2]) == 2
     assert "--field-edge" in capsys.readouterr().err
+    # a policy trained with kicks plays with them, and the report refuses a pair with two balls
+    kicked = tmp_path / "kicked"
+    assert cli.main(["train", "soccer", "--kick-restitution", "0.8", "--out", str(kicked)] + small) == 0
+    kick_policy = load_policy(kicked / "policy.npz")
+    assert kick_policy.spec["extra"]["env_options"]["kick_restitution"] == 0.8
+    from multientity.cmd_reproduce_soccer import match_options
+    assert match_options(kick_policy, "bot")["kick_restitution"] == 0.8
+    assert match_options(load_policy(u), "still")["kick_restitution"] == 0.0
+    capsys.readouterr()
+    assert cli.main(["reproduce", "soccer", "--aware", str(kicked / "policy.npz"), "--unaware", u,
+                     "--out", str(tmp_path / "k")]) == 2
+    assert "kick restitutions" in capsys.readouterr().err and not (tmp_path / "k").exists()
+    for bad in ("1.5", "-0.1", "nan"):
+        assert cli.main(["train", "soccer", "--kick-restitution", bad, "--out", str(tmp_path / "b")] + small) == 2
+        assert "kick_restitution" in capsys.readouterr().err
+    assert cli.main(["train", "navigation", "--kick-restitution", "0.5", "--out", str(tmp_path / "n")] + small[:-2]) == 2
+    assert "--kick-restitution" in capsys.readouterr().err
 
 
 def test_soccer_report_names_policies_by_as_many_folders_as_tell_them_apart():

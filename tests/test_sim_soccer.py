@@ -188,6 +188,26 @@ def test_robot_ball_contacts_are_reported():
     assert env.episode_metrics()["touches"] >= 1 and env.episode_metrics()["opponent_touches"] == 0
 
 
+@pytest.mark.parametrize("restitution", [0.0, 0.8])
+def test_a_robot_pushes_the_ball_by_default_and_kicks_it_with_a_kick_restitution(restitution):
+    """A robot 1.5 m behind a resting ball drives at it at 2 m/s for 1 s and stops: by default the
+    contact is inelastic, so the ball never moves faster than the robot (2 m/s); with restitution e
+    it leaves at about (1 + e) 2 m/s (3.6 at e = 0.8) and rolls on much farther."""
+    env = soccer(time_limit_s=10.0, kick_restitution=restitution)
+    env.reset_to([[-6.0, 0.0]], [0.0], np.zeros((0, 2)), np.zeros(0), [-4.5, 0.0])
+    speeds = []
+    for k in range(40):
+        env.step(np.array([[2.0 if k < 10 else 0.0, 0.0, 0.0]]))
+        speeds.append(float(np.hypot(*env.world.ball_vel)))
+    if restitution == 0.0:
+        assert max(speeds) <= 2.0 + 1e-6 and env.world.ball_pos[0] < 1.0
+    else:
+        assert 3.3 < max(speeds) < 3.7 and env.world.ball_pos[0] > 3.0
+    for bad in (-0.1, 1.5, float("nan"), "0.5"):
+        with pytest.raises(ValueError, match="kick_restitution"):
+            soccer(kick_restitution=bad)
+
+
 # ---- reward ------------------------------------------------------------------------------------
 def test_every_reward_term_on_a_constructed_situation():
     """Three robots (two 0.8 m apart), the ball at (6, 1) rolling +x at 1 m/s towards the goal at (8, 0)."""

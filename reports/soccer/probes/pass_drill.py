@@ -41,7 +41,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
-from multientity.cmd_reproduce_soccer import ball_features, field_edge  # noqa: E402
+from multientity.cmd_reproduce_soccer import match_options  # noqa: E402
 from multientity.soccer_events import event_window, find_passes, record_from, render_window, touch_runs  # noqa: E402
 from rl import load_policy  # noqa: E402
 
@@ -66,7 +66,7 @@ def play_drill(policy, k, opponent, seconds, record=False):
     """Play drill k for ``seconds`` on the field and with the observation layout ``policy`` was trained
     with; returns (env, trace) as :func:`record_from` gives them."""
     env = sim.make("soccer", n_robots=3, n_opponents=3, opponent=opponent, record=record,
-                   ball_features=ball_features(policy), field_edge=field_edge(policy), **observes(policy))
+                   **match_options(policy), **observes(policy))
     team, team_yaw, opp, opp_yaw, ball = drill_start(k)
     obs = env.reset_to(team, team_yaw, opp, opp_yaw, ball, defend_side="left", bot_seed=DRILL_SEED + k)
     return env, record_from(env, obs, policy, max_decisions=int(round(seconds / env.dt)))

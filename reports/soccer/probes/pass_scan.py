@@ -23,7 +23,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
-from multientity.cmd_reproduce_soccer import EVENT_SEED, ball_features  # noqa: E402
+from multientity.cmd_reproduce_soccer import EVENT_SEED, match_options  # noqa: E402
 from multientity.soccer_events import event_window, find_passes, record_match, render_window, touch_runs  # noqa: E402
 from rl import load_policy  # noqa: E402
 
@@ -53,7 +53,7 @@ def main():
     else:
         kw.update(opponent=load_policy(args.opponent), opponent_observe_teammates=False,
                   opponent_observe_opponents=False)
-    kw["ball_features"] = ball_features(team, kw["opponent"])
+    kw.update(match_options(team, kw["opponent"]))
     if args.gif_seed is not None:
         env, trace = record_match(team, args.gif_seed, kw)
         hits = find_passes(trace, max_gap_s=args.max_gap_s)

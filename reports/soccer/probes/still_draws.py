@@ -19,7 +19,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 sys.path.insert(0, str(HERE))
 
-from multientity.cmd_reproduce_soccer import ball_features, field_edge  # noqa: E402
+from multientity.cmd_reproduce_soccer import match_options  # noqa: E402
 from multientity.soccer_events import record_match  # noqa: E402
 from pass_drill import observes  # noqa: E402
 from rl import load_policy  # noqa: E402
@@ -33,8 +33,7 @@ def main():
     ap.add_argument("--matches", type=int, default=12)
     args = ap.parse_args()
     policy = load_policy(args.checkpoint)
-    kw = dict(n_robots=3, n_opponents=3, opponent="still", ball_features=ball_features(policy),
-              field_edge=field_edge(policy), **observes(policy))
+    kw = dict(n_robots=3, n_opponents=3, opponent="still", **match_options(policy), **observes(policy))
     print(f"{args.checkpoint} against still robots, {args.matches} matches (seeds 10000+k):")
     for k in range(args.matches):
         env, trace = record_match(policy, 10000 + k, kw)
