@@ -131,18 +131,20 @@ def match_options(*players):
                 kick_restitution=kick_restitution(*players))
 
 
-def play(team, opponent, matches, seed, deterministic=True, edge=None):
+def play(team, opponent, matches, seed, deterministic=True, edge=None, kick=None):
     """Outcomes (list of 'win'/'draw'/'loss', team's side) of ``matches`` 3 v 3 matches.
 
     team: (policy, aware flags); opponent: (policy, aware flags), or "bot" / "still".
     deterministic: the team acts with the Beta mean (the report's rule), else it samples its actions
     (generator seeded by ``seed``); a policy opponent always acts with the mean. edge: the field's
-    ``field_edge`` (None: the one the policies were trained on)."""
+    ``field_edge`` and kick: the ball's ``kick_restitution`` (None: the ones the policies were trained with)."""
     policy, aware = team
     other = opponent if isinstance(opponent, str) else opponent[0]
     kw = dict(n_robots=3, n_opponents=3, record=False, **_flags(aware), **match_options(policy, other))
     if edge is not None:
         kw["field_edge"] = edge
+    if kick is not None:
+        kw["kick_restitution"] = kick
     if isinstance(opponent, str):
         kw["opponent"] = opponent
     else:

@@ -684,3 +684,19 @@ python $R22D/matching_stability.py checkpoints/navigation_gee.npz $R22D/own1000_
 multientity compare-runs "GEE, capped, team credit, 2,000 + 75 its (rounds 19-20, shipped)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" \
   "GEE, capped, own credit, 1,000 + 75 its (round 22)=$R22D/own1000_s0,$R22D/own1000_s1,$R22D/own1000_s2" \
   --every-minutes 5 --out $R22D/credit_success_rate.md
+
+# ---- round 23 (session 30): the own credit with the matching held until a robot's goal is reached ----
+R23D=reports/navigation/learner/round23
+mkdir -p runs/s30
+# round 22 (a')'s command with --shaping-target matching_held in place of matching, three seeds side by side on the
+# 2 cores (with a soccer run for their first 45 minutes, reports/soccer/probes/README.md)
+HELD=$(echo "$OWN" | sed 's/--shaping-target matching /--shaping-target matching_held /')
+for s in 0 1 2; do
+  $HELD --iterations 1000 --seed $s --out runs/s30/held1000_s$s > runs/s30/held1000_s$s.log 2>&1 &
+done
+wait
+# (the three runs' merged logs, stage1/ and stage2/ logs and both stages' final policy.npz copied to $R23D/held1000_s<k>/)
+for s in 0 1 2; do
+  python reports/navigation/evaluate_seeds.py $R23D/held1000_s$s/stage1 $R23D/held1000_s$s --mean-only \
+    > $R23D/held1000_s${s}_test.md
+done

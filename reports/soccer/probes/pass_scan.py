@@ -37,6 +37,8 @@ def main():
     ap.add_argument("--matches", type=int, default=150)
     ap.add_argument("--max-gap-s", type=float, default=None,
                     help="count only passes received within this many seconds of the release")
+    ap.add_argument("--kick-restitution", type=float, default=None,
+                    help="the ball's robot-ball restitution (default: the one the policy was trained with)")
     ap.add_argument("--gif-seed", type=int, default=None, help="draw the first pass of this match seed")
     ap.add_argument("--gif", default=None, help="where --gif-seed's GIF goes")
     args = ap.parse_args()
@@ -54,6 +56,8 @@ def main():
         kw.update(opponent=load_policy(args.opponent), opponent_observe_teammates=False,
                   opponent_observe_opponents=False)
     kw.update(match_options(team, kw["opponent"]))
+    if args.kick_restitution is not None:
+        kw["kick_restitution"] = args.kick_restitution
     if args.gif_seed is not None:
         env, trace = record_match(team, args.gif_seed, kw)
         hits = find_passes(trace, max_gap_s=args.max_gap_s)
@@ -81,6 +85,8 @@ def main():
                   f"{p['travel_m']:.1f} m in {gap_s:.1f} s, released at {p['t_release'] * env.dt:.1f} s", flush=True)
     hist = np.bincount(touchers, minlength=A + 1)
     limit = "" if args.max_gap_s is None else f", passes received within {args.max_gap_s:g} s"
+    if args.kick_restitution is not None:
+        limit += f", kick restitution {args.kick_restitution:g}"
     print(f"\n{args.checkpoint} against {args.opponent}, {args.matches} matches (seeds {EVENT_SEED}+k){limit}:")
     print("passes, by the ball's travel between the two touches: "
           + ", ".join(f">= {m} m: {passes[m]}" for m in THRESHOLDS_M))

@@ -31,9 +31,13 @@ def main():
     ap.add_argument("--sampled", action="store_true", help="sample the team's actions (training's rule), not the Beta mean")
     ap.add_argument("--field-edge", choices=FIELD_EDGES, default=None,
                     help="the field's edge (default: the one each policy was trained on)")
+    ap.add_argument("--kick-restitution", type=float, default=None,
+                    help="the ball's robot-ball restitution (default: the one each policy was trained with)")
     args = ap.parse_args()
     rule = "actions sampled from the Beta (generator seed = VecEnv seed)" if args.sampled else "Beta mean"
     field = f", field edge: {args.field_edge}" if args.field_edge else ""
+    if args.kick_restitution is not None:
+        field += f", kick restitution: {args.kick_restitution}"
     print(f"3 v 3, {rule}, {args.matches} matches per row (VecEnv seed {args.seed}){field}; "
           "written by `vs_scripted.py`.\n")
     print("| checkpoint | opponents | wins | draws | losses | win rate (95 %) |")
@@ -44,7 +48,7 @@ def main():
         flags = (opts.get("observe_teammates", True), opts.get("observe_opponents", True))
         for opp in ("still", "bot"):
             t = tally(play((policy, flags), opp, args.matches, args.seed, deterministic=not args.sampled,
-                         edge=args.field_edge))
+                         edge=args.field_edge, kick=args.kick_restitution))
             lo, hi = t["win_ci95"]
             print(f"| `{path}` | {opp} | {t['win']} | {t['draw']} | {t['loss']} | "
                   f"{t['win_rate']:.1%} [{lo:.1%}, {hi:.1%}] |", flush=True)
