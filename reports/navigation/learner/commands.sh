@@ -689,7 +689,7 @@ multientity compare-runs "GEE, capped, team credit, 2,000 + 75 its (rounds 19-20
 R23D=reports/navigation/learner/round23
 mkdir -p runs/s30
 # round 22 (a')'s command with --shaping-target matching_held in place of matching, three seeds side by side on the
-# 2 cores (with a soccer run for their first 45 minutes, reports/soccer/probes/README.md)
+# 2 cores (with the soccer kick probes of reports/soccer/probes/README.md beside them)
 HELD=$(echo "$OWN" | sed 's/--shaping-target matching /--shaping-target matching_held /')
 for s in 0 1 2; do
   $HELD --iterations 1000 --seed $s --out runs/s30/held1000_s$s > runs/s30/held1000_s$s.log 2>&1 &
@@ -700,3 +700,14 @@ for s in 0 1 2; do
   python reports/navigation/evaluate_seeds.py $R23D/held1000_s$s/stage1 $R23D/held1000_s$s --mean-only \
     > $R23D/held1000_s${s}_test.md
 done
+SR=reports/navigation/seed_runs_capped
+python $R22D/validation_completion.py "capped, team credit (rounds 19-20, shipped)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" \
+  "capped, own credit, 1,000 its (round 22)=$R22D/own1000_s0,$R22D/own1000_s1,$R22D/own1000_s2" \
+  "capped, own credit, held matching, 1,000 its (round 23)=$R23D/held1000_s0,$R23D/held1000_s1,$R23D/held1000_s2" \
+  --window 50 > $R23D/validation_completion.md
+multientity compare-runs "GEE, capped, team credit, 2,000 + 75 its (rounds 19-20, shipped)=$SR/gee_s0,$SR/gee_s1,$SR/gee_s2" \
+  "GEE, capped, own credit, 1,000 + 75 its (round 22)=$R22D/own1000_s0,$R22D/own1000_s1,$R22D/own1000_s2" \
+  "GEE, capped, own credit, held matching, 1,000 + 75 its (round 23)=$R23D/held1000_s0,$R23D/held1000_s1,$R23D/held1000_s2" \
+  --every-minutes 5 --out $R23D/held_success_rate.md
+python reports/navigation/completion_gap.py $R23D/held1000_s0 $R23D/held1000_s1 $R23D/held1000_s2 --episodes 30 \
+  > $R23D/completion_gap.md
