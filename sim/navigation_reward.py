@@ -121,7 +121,8 @@ Added shaping (``shaping=True``, the default; clearly labelled, set
   as they move (the diagonal goal's robot of the cross-corridor test 1.4-2.8
   times before the team's first goal, ``reports/navigation/learner.md``,
   round 22); the held matching pays each robot for one goal until it is
-  taken. With
+  taken. Measured with the own credit (round 23): as steady in training,
+  no faster at the test, so no shipped policy uses it. With
   ``"goals"``, a robot that is nearest to several goals in different
   directions gains nothing by heading for any one of them (the sum of its
   distances is smallest between them); the per-robot targets have no such

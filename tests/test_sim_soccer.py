@@ -585,12 +585,14 @@ def test_same_seed_same_match_bit_for_bit():
     assert all(np.array_equal(o1[k], o2[k]) for k in o1)
 
 
-@pytest.mark.parametrize("fixed_entity_pad,field_edge", [(False, "wall"), (True, "wall"), (False, "slope")])
-def test_vec_batched_step_equals_per_env_step(fixed_entity_pad, field_edge):
+@pytest.mark.parametrize("fixed_entity_pad,field_edge,kick", [(False, "wall", 0.0), (True, "wall", 0.0),
+                                                             (False, "slope", 0.0), (False, "wall", 0.8)])
+def test_vec_batched_step_equals_per_env_step(fixed_entity_pad, field_edge, kick):
     """sim.VecEnv steps SoccerEnvs in one pass (step_batch / observe_batch, the opponents' observations
     in one more); the outputs equal those of each env stepped alone, bit for bit, through auto-resets,
-    with a different opponent in every env, on either field."""
-    kw = dict(n_robots=(1, 3), n_opponents=(0, 3), time_limit_s=1.2, record=False, field_edge=field_edge)
+    with a different opponent in every env, on either field, with and without kicks."""
+    kw = dict(n_robots=(1, 3), n_opponents=(0, 3), time_limit_s=1.2, record=False, field_edge=field_edge,
+              kick_restitution=kick)
     venv = sim.make_vec("soccer", n_envs=4, seed=5, fixed_entity_pad=fixed_entity_pad, **kw)
     assert venv._observe_batch is not None
     singles = [SoccerEnv(seed=np.random.SeedSequence([5, e]), **kw) for e in range(4)]
