@@ -590,21 +590,34 @@ def test_same_seed_same_match_bit_for_bit():
 def test_vec_batched_step_equals_per_env_step(fixed_entity_pad, field_edge, kick):
     """sim.VecEnv steps SoccerEnvs in one pass (step_batch / observe_batch, the opponents' observations
     in one more); the outputs equal those of each env stepped alone, bit for bit, through auto-resets,
-    with a different opponent in every env, on either field, with and without kicks."""
-    kw = dict(n_robots=(1, 3), n_opponents=(0, 3), time_limit_s=1.2, record=False, field_edge=field_edge,
-              kick_restitution=kick)
-    venv = sim.make_vec("soccer", n_envs=4, seed=5, fixed_entity_pad=fixed_entity_pad, **kw)
-    assert venv._observe_batch is not None
-    singles = [SoccerEnv(seed=np.random.SeedSequence([5, e]), **kw) for e in range(4)]
-    lin = np.array([[0.1, -0.3, 0.05], [0.2, 0.1, -0.1], [0.0, 0.05, 0.3]])
-    for envs in (venv.envs, singles):
-        envs[0].set_opponent(SoccerBot(0.7))
-        envs[1].set_opponent(lambda o: np.tanh(o["local"][:, 6:9] @ lin + o["opponents_mask"].sum(1)[:, None]))
-        envs[2].set_opponent("bot")
-    ended, obs = assert_batched_equals_single(venv, singles, ("teammates", "opponents"), 30, np.random.default_rng(0))
+    with a different opponent in every env, on either field, with and without kicks. With kicks the
+    matches are longer (3 s, 60 decisions), so that robots reach the ball: the rewards then differ from
+    those of the same matches without kicks, so kicked contacts are among what is compared."""
+
+    def run(kick_restitution, rewards=None):
+        time_limit_s, steps = (3.0, 60) if kick else (1.2, 30)
+        kw = dict(n_robots=(1, 3), n_opponents=(0, 3), time_limit_s=time_limit_s, record=False,
+                  field_edge=field_edge, kick_restitution=kick_restitution)
+        venv = sim.make_vec("soccer", n_envs=4, seed=5, fixed_entity_pad=fixed_entity_pad, **kw)
+        assert venv._observe_batch is not None
+        singles = [SoccerEnv(seed=np.random.SeedSequence([5, e]), **kw) for e in range(4)]
+        lin = np.array([[0.1, -0.3, 0.05], [0.2, 0.1, -0.1], [0.0, 0.05, 0.3]])
+        for envs in (venv.envs, singles):
+            envs[0].set_opponent(SoccerBot(0.7))
+            envs[1].set_opponent(lambda o: np.tanh(o["local"][:, 6:9] @ lin + o["opponents_mask"].sum(1)[:, None]))
+            envs[2].set_opponent("bot")
+        return assert_batched_equals_single(venv, singles, ("teammates", "opponents"), steps,
+                                            np.random.default_rng(0), rewards)
+
+    kicked = []
+    ended, obs = run(kick, kicked)
     if fixed_entity_pad:
         assert obs["teammates"].shape[1] == 2 and obs["opponents"].shape[1] == 3
     assert ended >= 8
+    if kick:                                               # the kicks changed the play: contacts happened
+        pushed = []
+        run(0.0, pushed)
+        assert not np.array_equal(np.nan_to_num(kicked), np.nan_to_num(pushed))
 
 
 # ---- the bot ---------------------------------------------------------------------------------------

@@ -3,12 +3,13 @@
 import numpy as np
 
 
-def assert_batched_equals_single(venv, singles, categories, steps, rng):
+def assert_batched_equals_single(venv, singles, categories, steps, rng, rewards=None):
     """Reset ``venv`` and ``singles`` (the same envs, built alone), then step both ``steps`` times
     with the same random actions (NaN in dead slots, which the batch must ignore), through
     auto-resets: rewards, terminated/truncated flags, episode metrics, final and next observations
     must match slot by slot, with zeros in every padded row and entity. ``categories`` are the
-    entity categories of the task's observation. Returns ``(episodes ended, last batch obs)``."""
+    entity categories of the task's observation. ``rewards``: a list to which each step's batch
+    rewards ``(n_slots,)`` are appended (None: not kept). Returns ``(episodes ended, last batch obs)``."""
     M = venv.max_agents
     obs, own = venv.reset(), [env.reset() for env in singles]
     ended = 0
@@ -28,6 +29,8 @@ def assert_batched_equals_single(venv, singles, categories, steps, rng):
         a = rng.uniform(venv.action_low, venv.action_high, (venv.n_slots, len(venv.action_low)))
         a[~obs["agent_mask"]] = np.nan
         obs, r, te, tr, info = venv.step(a)
+        if rewards is not None:
+            rewards.append(r.copy())
         finals = []
         for e, env in enumerate(singles):
             o, re, tee, tre, inf = env.step(a[e * M:e * M + env.n_agents])
